@@ -1,0 +1,822 @@
+//! The run configuration: one TOML file = one run (serde, `deny_unknown_fields` everywhere).
+//!
+//! Defaults are the paper's (spec `stream-ac.md` §2.5, §5, §7). A file is read with [`RunConfig::load`],
+//! which parses, fills method-dependent defaults ([`RunConfig::resolve`]) and validates; every error names
+//! the file and the field and says what was expected.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// A configuration problem, with the file it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read config: {source}")]
+    Io {
+        /// File that failed.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// TOML syntax or schema error (unknown field, wrong type, missing field); the message names the
+    /// field and its line.
+    #[error("{path}: {message}")]
+    Parse {
+        /// File that failed.
+        path: PathBuf,
+        /// What `toml`/serde reported.
+        message: String,
+    },
+    /// A value is well-typed but not acceptable.
+    #[error("{path}: field `{field}`: {message}")]
+    Invalid {
+        /// File that failed.
+        path: PathBuf,
+        /// Dotted field path, e.g. `eval.every`.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+}
+
+/// The whole run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Experiment name; results go to `<out>/<experiment>/<seed>/`.
+    pub experiment: String,
+    /// Master seed; every random draw of the run derives from it (see [`crate::rng`]).
+    #[serde(default)]
+    pub seed: u64,
+    /// Number of stream transitions (learner updates) in the run.
+    pub steps: u64,
+    /// Which task, and its options.
+    pub task: TaskConfig,
+    /// What changes in the world, and when.
+    #[serde(default)]
+    pub scenario: ScenarioConfig,
+    /// Learning method and hyperparameters.
+    pub learner: LearnerConfig,
+    /// Periodic frozen-weight evaluation.
+    #[serde(default)]
+    pub eval: EvalConfig,
+    /// Process-pipeline options.
+    #[serde(default)]
+    pub pipeline: PipelineConfig,
+}
+
+/// Task names (spec `tasks.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskName {
+    /// ManiSkill3 AnymalC-Reach-v1 on our ANYmal-C-like URDF (obs 35, act 12).
+    QuadrupedReach,
+    /// ManiSkill3 PushCube-v1 on a Panda-like arm (obs 35, act 8).
+    PushCube,
+    /// ManiSkill3 UnitreeG1TransportBox-v1 on a G1-like upper body (obs 77, act 25).
+    TransportBox,
+}
+
+impl TaskName {
+    /// Episode length the task is registered with (spec `tasks.md` §2.1, §3.1, §4.1).
+    pub fn default_max_episode_steps(self) -> u32 {
+        match self {
+            TaskName::QuadrupedReach => 200,
+            TaskName::PushCube => 50,
+            TaskName::TransportBox => 100,
+        }
+    }
+}
+
+/// Task selection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    /// Which task.
+    pub name: TaskName,
+    /// Truncation length; defaults to the task's registered length.
+    #[serde(default)]
+    pub max_episode_steps: Option<u32>,
+}
+
+impl TaskConfig {
+    /// Effective truncation length.
+    pub fn max_episode_steps(&self) -> u32 {
+        self.max_episode_steps.unwrap_or_else(|| self.name.default_max_episode_steps())
+    }
+}
+
+/// The scenario: a named preset and/or an explicit list of perturbations.
+///
+/// `preset = "broken-leg"` with `start = 500000` expands (in [`RunConfig::resolve`]) into the paper's
+/// perturbation list for the configured task; explicit `[[scenario.perturbations]]` are appended.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// One of [`SCENARIO_PRESETS`], or none for the unchanged task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
+    /// Stream step at which the preset's perturbations start (default 500,000, the paper's warm start).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<u64>,
+    /// Perturbations, each with its own start step.
+    #[serde(default)]
+    pub perturbations: Vec<Perturbation>,
+}
+
+/// Names accepted by `scenario.preset`.
+pub const SCENARIO_PRESETS: &[&str] = &["none", "broken-leg", "slippery-floor", "goal-shift", "impaired-joints"];
+
+/// The paper's warm-start length (spec §5.1 item 2).
+pub const PAPER_WARM_START: u64 = 500_000;
+
+/// One change to the robot or its world, active for stream steps `start <= t < end`.
+///
+/// Stream step `t` is the 0-based index of a transition: the perturbation acts on transition `t` iff
+/// it is active at `t`. An evaluation of the weights after `k` updates sees the world as transition
+/// `k − 1` saw it (so the evaluation at `k = start` is still unperturbed, as in the paper, spec §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Perturbation {
+    /// Zero these action indices before they reach the drives (the learner still learns from the
+    /// action it intended). Broken leg: `[2, 6, 10]` (spec §5.3).
+    ActionMask {
+        /// First active stream step.
+        start: u64,
+        /// First inactive stream step (none = forever).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        end: Option<u64>,
+        /// Action indices to zero.
+        indices: Vec<usize>,
+    },
+    /// Multiply these action indices by `factor` before they reach the drives.
+    ActionScale {
+        /// First active stream step.
+        start: u64,
+        /// First inactive stream step (none = forever).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        end: Option<u64>,
+        /// Action indices to scale.
+        indices: Vec<usize>,
+        /// Scale factor.
+        factor: f32,
+    },
+    /// Set the ground material's friction coefficient, as the paper does in PhysX terms (0.3 → −1.8).
+    /// Pair friction is the PhysX average of the two materials, clamped at 0 before it reaches the solver.
+    GroundFriction {
+        /// First active stream step.
+        start: u64,
+        /// First inactive stream step (none = forever).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        end: Option<u64>,
+        /// Ground material friction (static = dynamic).
+        friction: f32,
+    },
+    /// Offset the goal distribution's centre, from the first reset at or after `start`.
+    GoalOffset {
+        /// First active stream step.
+        start: u64,
+        /// First inactive stream step (none = forever).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        end: Option<u64>,
+        /// (x, y) offset in metres.
+        offset: [f32; 2],
+    },
+    /// Add a payload of this mass (kg) to the robot's base (or end effector on fixed-base robots).
+    PayloadMass {
+        /// First active stream step.
+        start: u64,
+        /// First inactive stream step (none = forever).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        end: Option<u64>,
+        /// Added mass in kg.
+        mass: f32,
+    },
+    /// Scale the drives' torque limit and stiffness (all joints, or only `indices`).
+    MotorStrength {
+        /// First active stream step.
+        start: u64,
+        /// First inactive stream step (none = forever).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        end: Option<u64>,
+        /// Joint (= action) indices; empty means all.
+        #[serde(default)]
+        indices: Vec<usize>,
+        /// Scale factor on stiffness, damping and force limit.
+        factor: f32,
+    },
+}
+
+impl Perturbation {
+    /// First active stream step.
+    pub fn start(&self) -> u64 {
+        match self {
+            Perturbation::ActionMask { start, .. }
+            | Perturbation::ActionScale { start, .. }
+            | Perturbation::GroundFriction { start, .. }
+            | Perturbation::GoalOffset { start, .. }
+            | Perturbation::PayloadMass { start, .. }
+            | Perturbation::MotorStrength { start, .. } => *start,
+        }
+    }
+    /// First inactive stream step, if any.
+    pub fn end(&self) -> Option<u64> {
+        match self {
+            Perturbation::ActionMask { end, .. }
+            | Perturbation::ActionScale { end, .. }
+            | Perturbation::GroundFriction { end, .. }
+            | Perturbation::GoalOffset { end, .. }
+            | Perturbation::PayloadMass { end, .. }
+            | Perturbation::MotorStrength { end, .. } => *end,
+        }
+    }
+    /// Whether the perturbation acts on transition `t`.
+    pub fn active_at(&self, t: u64) -> bool {
+        t >= self.start() && self.end().is_none_or(|e| t < e)
+    }
+}
+
+/// Expand a scenario preset into the paper's perturbations for `task` (spec §5.3, §5.4, §5.5).
+pub fn preset_perturbations(task: TaskName, preset: &str, start: u64) -> Result<Vec<Perturbation>, String> {
+    use Perturbation::*;
+    let p = match (preset, task) {
+        ("none", _) => vec![],
+        ("broken-leg", TaskName::QuadrupedReach) => vec![ActionMask { start, end: None, indices: vec![2, 6, 10] }],
+        ("slippery-floor", TaskName::QuadrupedReach) => vec![GroundFriction { start, end: None, friction: -1.8 }],
+        ("goal-shift", TaskName::QuadrupedReach) => vec![GoalOffset { start, end: None, offset: [0.0, 3.0] }],
+        ("goal-shift", TaskName::PushCube) => vec![GoalOffset { start, end: None, offset: [0.0, -0.15] }],
+        ("impaired-joints", TaskName::TransportBox) => vec![
+            ActionScale { start, end: None, indices: vec![2, 4, 6, 8, 10], factor: 0.93 },
+            ActionScale { start, end: None, indices: vec![14, 15, 16, 20, 21, 22, 24], factor: 0.53 },
+            ActionMask { start, end: None, indices: vec![1, 11, 19, 21] },
+        ],
+        ("broken-leg" | "slippery-floor" | "goal-shift" | "impaired-joints", _) => {
+            return Err(format!("preset \"{preset}\" is not defined for task {task:?}"));
+        }
+        _ => return Err(format!("unknown preset \"{preset}\"; expected one of {SCENARIO_PRESETS:?}")),
+    };
+    Ok(p)
+}
+
+/// Learning methods, with the paper's names (spec §1, §3, §4, §5.6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Method {
+    /// Adam TD(0) advantage actor-critic (spec §3).
+    #[serde(rename = "adam")]
+    Adam,
+    /// Stream-AC(λ) with ObGD (spec §1.2).
+    #[serde(rename = "obgd")]
+    ObGd,
+    /// Stream-AC(λ) with AdaptiveObGD (spec §1.3).
+    #[serde(rename = "adaptive-obgd")]
+    AdaptiveObGd,
+    /// AdaptiveObGD with continual backpropagation (spec §4).
+    #[serde(rename = "adaptive-obgd+cbp")]
+    AdaptiveObGdCbp,
+    /// AdaptiveObGD on LayerNorm networks (spec §2.4).
+    #[serde(rename = "adaptive-obgd+ln")]
+    AdaptiveObGdLn,
+}
+
+impl Method {
+    /// Config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Adam => "adam",
+            Method::ObGd => "obgd",
+            Method::AdaptiveObGd => "adaptive-obgd",
+            Method::AdaptiveObGdCbp => "adaptive-obgd+cbp",
+            Method::AdaptiveObGdLn => "adaptive-obgd+ln",
+        }
+    }
+    /// Whether the method's networks carry LayerNorm.
+    pub fn layer_norm(self) -> bool {
+        matches!(self, Method::AdaptiveObGdLn)
+    }
+}
+
+/// Method and hyperparameters. Options left unset take the method's paper default in
+/// [`RunConfig::resolve`]; the resolved file saved in the run directory has every value filled in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnerConfig {
+    /// Learning method.
+    pub method: Method,
+    /// Pretrained checkpoint (safetensors); none starts from a sparse-initialised network.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pretrained: Option<PathBuf>,
+    /// Hidden width (spec §2.4: 256).
+    #[serde(default = "d_hidden")]
+    pub hidden: usize,
+    /// Hidden layers (spec §2.4: 3).
+    #[serde(default = "d_hidden_layers")]
+    pub hidden_layers: usize,
+    /// Step size α (ObGD family 1.0, Adam 3e-8).
+    #[serde(default)]
+    pub lr: Option<f32>,
+    /// Discount γ.
+    #[serde(default = "d_gamma")]
+    pub gamma: f32,
+    /// Trace decay λ (ObGD family).
+    #[serde(default = "d_lambda")]
+    pub lambda: f32,
+    /// ObGD κ of the policy optimizer (quadruped 3.0).
+    #[serde(default = "d_kappa_policy")]
+    pub kappa_policy: f32,
+    /// ObGD κ of the value optimizer (quadruped 2.0).
+    #[serde(default = "d_kappa_value")]
+    pub kappa_value: f32,
+    /// Entropy coefficient (ObGD family 0.01, Adam 0.0).
+    #[serde(default)]
+    pub entropy_coeff: Option<f32>,
+    /// AdaptiveObGD β2.
+    #[serde(default = "d_beta2")]
+    pub beta2: f32,
+    /// AdaptiveObGD eps (inside the sqrt).
+    #[serde(default = "d_eps")]
+    pub eps: f32,
+    /// Initial log-std of a fresh actor.
+    #[serde(default = "d_log_std_init")]
+    pub log_std_init: f32,
+    /// Sparse-init sparsity of a fresh network.
+    #[serde(default = "d_sparsity")]
+    pub sparsity: f32,
+    /// Welford observation normalisation (spec §2.3; off in the paper).
+    #[serde(default)]
+    pub normalize_obs: bool,
+    /// Reward scaling by the std of the discounted return (spec §2.3; off in the paper).
+    #[serde(default)]
+    pub scale_reward: bool,
+    /// Continual-backprop options (used by `adaptive-obgd+cbp`).
+    #[serde(default)]
+    pub cbp: CbpConfig,
+    /// Adam TD(0) options (used by `adam`).
+    #[serde(default)]
+    pub adam: AdamConfig,
+}
+
+fn d_hidden() -> usize {
+    256
+}
+fn d_hidden_layers() -> usize {
+    3
+}
+fn d_gamma() -> f32 {
+    0.99
+}
+fn d_lambda() -> f32 {
+    0.8
+}
+fn d_kappa_policy() -> f32 {
+    3.0
+}
+fn d_kappa_value() -> f32 {
+    2.0
+}
+fn d_beta2() -> f32 {
+    0.999
+}
+fn d_eps() -> f32 {
+    1e-8
+}
+fn d_log_std_init() -> f32 {
+    -0.5
+}
+fn d_sparsity() -> f32 {
+    0.9
+}
+
+impl LearnerConfig {
+    /// A config with every default for `method`.
+    pub fn new(method: Method) -> Self {
+        let mut c: LearnerConfig = toml::from_str(&format!("method = \"{}\"", method.name())).expect("defaults parse");
+        c.fill_defaults();
+        c
+    }
+
+    /// Fill method-dependent defaults (spec §2.5, §3).
+    pub fn fill_defaults(&mut self) {
+        let adam = self.method == Method::Adam;
+        self.lr.get_or_insert(if adam { 3e-8 } else { 1.0 });
+        self.entropy_coeff.get_or_insert(if adam { 0.0 } else { 0.01 });
+    }
+
+    /// Step size (after [`Self::fill_defaults`]).
+    pub fn lr(&self) -> f32 {
+        self.lr.unwrap_or(if self.method == Method::Adam { 3e-8 } else { 1.0 })
+    }
+
+    /// Entropy coefficient (after [`Self::fill_defaults`]).
+    pub fn entropy_coeff(&self) -> f32 {
+        self.entropy_coeff.unwrap_or(if self.method == Method::Adam { 0.0 } else { 0.01 })
+    }
+}
+
+/// Continual backpropagation (spec §4.2; quadruped defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CbpConfig {
+    /// ρ, replacements per mature unit per step (quadruped 5e-4, manipulation 1e-5).
+    #[serde(default = "d_rho")]
+    pub replacement_rate: f32,
+    /// m, minimum age before a unit may be replaced.
+    #[serde(default = "d_maturity")]
+    pub maturity: u32,
+    /// η, EMA decay of the hidden features.
+    #[serde(default = "d_decay")]
+    pub decay: f32,
+}
+fn d_rho() -> f32 {
+    5e-4
+}
+fn d_maturity() -> u32 {
+    1000
+}
+fn d_decay() -> f32 {
+    0.99
+}
+impl Default for CbpConfig {
+    fn default() -> Self {
+        Self { replacement_rate: d_rho(), maturity: d_maturity(), decay: d_decay() }
+    }
+}
+
+/// Adam TD(0) A2C (spec §3). The two `as coded` switches reproduce the paper's code; set them to false
+/// for the textbook update.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdamConfig {
+    /// Adam β1.
+    #[serde(default = "d_beta1")]
+    pub beta1: f32,
+    /// Adam β2.
+    #[serde(default = "d_beta2")]
+    pub beta2: f32,
+    /// Adam eps (paper: 1e-4).
+    #[serde(default = "d_adam_eps")]
+    pub eps: f32,
+    /// Global gradient-norm clip per network.
+    #[serde(default = "d_clip")]
+    pub grad_clip: f32,
+    /// As coded: the critic loss ½δ² is differentiated through V(s') too (residual gradient).
+    #[serde(default = "d_true")]
+    pub residual_critic: bool,
+    /// As coded: `actor_logstd.grad` is never zeroed, so it accumulates across steps.
+    #[serde(default = "d_true")]
+    pub accumulate_logstd_grad: bool,
+}
+fn d_beta1() -> f32 {
+    0.9
+}
+fn d_adam_eps() -> f32 {
+    1e-4
+}
+fn d_clip() -> f32 {
+    1.0
+}
+fn d_true() -> bool {
+    true
+}
+impl Default for AdamConfig {
+    fn default() -> Self {
+        Self {
+            beta1: d_beta1(),
+            beta2: d_beta2(),
+            eps: d_adam_eps(),
+            grad_clip: d_clip(),
+            residual_critic: true,
+            accumulate_logstd_grad: true,
+        }
+    }
+}
+
+/// How evaluation episodes pick actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EvalActions {
+    /// Sample from the Gaussian policy, as the paper does.
+    Stochastic,
+    /// Use the mean action.
+    Mean,
+}
+
+/// Frozen-weight evaluation (spec §5.1 item 4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Evaluate after every this many updates.
+    #[serde(default = "d_every")]
+    pub every: u64,
+    /// Episodes per evaluation.
+    #[serde(default = "d_episodes")]
+    pub episodes: u32,
+    /// Stochastic (paper) or mean actions.
+    #[serde(default = "d_actions")]
+    pub actions: EvalActions,
+    /// Also evaluate the initial weights (step 0).
+    #[serde(default = "d_true")]
+    pub at_start: bool,
+    /// Snapshots that may wait for eval-proc before the learner blocks.
+    #[serde(default = "d_queue")]
+    pub queue: usize,
+}
+fn d_every() -> u64 {
+    10_000
+}
+fn d_episodes() -> u32 {
+    50
+}
+fn d_actions() -> EvalActions {
+    EvalActions::Stochastic
+}
+fn d_queue() -> usize {
+    4
+}
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self { every: d_every(), episodes: d_episodes(), actions: d_actions(), at_start: true, queue: d_queue() }
+    }
+}
+
+impl EvalConfig {
+    /// The update counts at which snapshots are evaluated in a run of `steps` updates.
+    pub fn eval_steps(&self, steps: u64) -> Vec<u64> {
+        let mut v = Vec::new();
+        if self.at_start {
+            v.push(0);
+        }
+        if self.every > 0 {
+            v.extend((1..=steps / self.every).map(|i| i * self.every));
+        }
+        v
+    }
+}
+
+/// How a process waits for its peer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitMode {
+    /// Block on iceoryx2 events only.
+    Block,
+    /// Spin for `spin_us`, then block (default).
+    SpinThenBlock,
+    /// Busy-poll (latency runs; needs a free core per spinning process).
+    Spin,
+}
+
+/// Pipeline options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Send the next action (sampled with the pre-update weights) before updating, so simulation and
+    /// learning overlap. This adds a one-step policy lag; off reproduces the paper.
+    #[serde(default)]
+    pub overlap: bool,
+    /// Waiting strategy.
+    #[serde(default = "d_wait")]
+    pub wait: WaitMode,
+    /// Spin budget before blocking, in µs.
+    #[serde(default = "d_spin_us")]
+    pub spin_us: u32,
+}
+fn d_wait() -> WaitMode {
+    WaitMode::SpinThenBlock
+}
+fn d_spin_us() -> u32 {
+    50
+}
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self { overlap: false, wait: d_wait(), spin_us: d_spin_us() }
+    }
+}
+
+impl RunConfig {
+    /// Read, resolve and validate a config file. Relative `learner.pretrained` paths are taken relative
+    /// to the current directory (the project root when run as README shows).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parse, resolve and validate TOML text; `path` is only used in messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut cfg: RunConfig = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+        cfg.resolve(path)?;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    /// Serialise (the resolved form round-trips through [`Self::from_toml`]).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises")
+    }
+
+    /// Expand the scenario preset and fill method defaults, so the saved config is explicit.
+    pub fn resolve(&mut self, path: &Path) -> Result<(), ConfigError> {
+        self.learner.fill_defaults();
+        if let Some(preset) = self.scenario.preset.take() {
+            let start = self.scenario.start.take().unwrap_or(PAPER_WARM_START);
+            let mut p = preset_perturbations(self.task.name, &preset, start).map_err(|message| {
+                ConfigError::Invalid { path: path.to_path_buf(), field: "scenario.preset".into(), message }
+            })?;
+            p.append(&mut self.scenario.perturbations);
+            self.scenario.perturbations = p;
+        } else if self.scenario.start.is_some() {
+            return Err(ConfigError::Invalid {
+                path: path.to_path_buf(),
+                field: "scenario.start".into(),
+                message: "only meaningful with scenario.preset; give each perturbation its own `start`".into(),
+            });
+        }
+        if self.task.max_episode_steps.is_none() {
+            self.task.max_episode_steps = Some(self.task.name.default_max_episode_steps());
+        }
+        Ok(())
+    }
+
+    /// Check value ranges; errors name the field.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let bad = |field: &str, message: String| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            message,
+        };
+        if self.experiment.is_empty() || self.experiment.contains(['/', '\\']) || self.experiment.starts_with('.') {
+            return Err(bad("experiment", format!("expected a plain directory name, got {:?}", self.experiment)));
+        }
+        if self.steps == 0 {
+            return Err(bad("steps", "expected a positive number of stream steps".into()));
+        }
+        if self.task.max_episode_steps() == 0 {
+            return Err(bad("task.max_episode_steps", "expected a positive episode length".into()));
+        }
+        let l = &self.learner;
+        let unit = |field: &str, v: f32| -> Result<(), ConfigError> {
+            if v.is_finite() && (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(field, format!("expected a number in [0, 1], got {v}")))
+            }
+        };
+        let positive = |field: &str, v: f32| -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, format!("expected a positive number, got {v}")))
+            }
+        };
+        unit("learner.gamma", l.gamma)?;
+        unit("learner.lambda", l.lambda)?;
+        unit("learner.beta2", l.beta2)?;
+        unit("learner.sparsity", l.sparsity)?;
+        unit("learner.cbp.replacement_rate", l.cbp.replacement_rate)?;
+        unit("learner.cbp.decay", l.cbp.decay)?;
+        unit("learner.adam.beta1", l.adam.beta1)?;
+        unit("learner.adam.beta2", l.adam.beta2)?;
+        positive("learner.lr", l.lr())?;
+        positive("learner.kappa_policy", l.kappa_policy)?;
+        positive("learner.kappa_value", l.kappa_value)?;
+        positive("learner.eps", l.eps)?;
+        positive("learner.adam.eps", l.adam.eps)?;
+        positive("learner.adam.grad_clip", l.adam.grad_clip)?;
+        if !(l.entropy_coeff().is_finite() && l.entropy_coeff() >= 0.0) {
+            return Err(bad("learner.entropy_coeff", format!("expected a number >= 0, got {}", l.entropy_coeff())));
+        }
+        if !l.log_std_init.is_finite() {
+            return Err(bad("learner.log_std_init", "expected a finite number".into()));
+        }
+        if l.hidden == 0 || l.hidden > 4096 {
+            return Err(bad("learner.hidden", format!("expected a width in 1..=4096, got {}", l.hidden)));
+        }
+        if l.hidden_layers == 0 || l.hidden_layers > 16 {
+            return Err(bad("learner.hidden_layers", format!("expected 1..=16 layers, got {}", l.hidden_layers)));
+        }
+        if self.eval.episodes == 0 && (self.eval.every > 0 || self.eval.at_start) {
+            return Err(bad(
+                "eval.episodes",
+                "expected at least 1 episode (or set eval.every = 0 and eval.at_start = false)".into(),
+            ));
+        }
+        if self.eval.queue == 0 {
+            return Err(bad("eval.queue", "expected a queue of at least 1 snapshot".into()));
+        }
+        for (i, p) in self.scenario.perturbations.iter().enumerate() {
+            let field = |f: &str| format!("scenario.perturbations[{i}].{f}");
+            if let Some(end) = p.end()
+                && end <= p.start()
+            {
+                return Err(bad(&field("end"), format!("expected end > start ({}), got {end}", p.start())));
+            }
+            match p {
+                Perturbation::ActionMask { indices, .. } | Perturbation::ActionScale { indices, .. }
+                    if indices.is_empty() =>
+                {
+                    return Err(bad(&field("indices"), "expected at least one action index".into()));
+                }
+                Perturbation::ActionScale { factor, .. } | Perturbation::MotorStrength { factor, .. }
+                    if !(factor.is_finite() && *factor >= 0.0) =>
+                {
+                    return Err(bad(&field("factor"), format!("expected a finite factor >= 0, got {factor}")));
+                }
+                Perturbation::GroundFriction { friction, .. } if !friction.is_finite() => {
+                    return Err(bad(&field("friction"), "expected a finite coefficient".into()));
+                }
+                Perturbation::GoalOffset { offset, .. } if !offset.iter().all(|v| v.is_finite()) => {
+                    return Err(bad(&field("offset"), "expected finite [x, y]".into()));
+                }
+                Perturbation::PayloadMass { mass, .. } if !(mass.is_finite() && *mass >= 0.0) => {
+                    return Err(bad(&field("mass"), format!("expected a mass >= 0 kg, got {mass}")));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The network architecture this run uses for a task with the given sizes.
+    pub fn arch(&self, obs_dim: usize, act_dim: usize) -> crate::nn::Arch {
+        crate::nn::Arch {
+            obs_dim,
+            act_dim,
+            hidden: self.learner.hidden,
+            hidden_layers: self.learner.hidden_layers,
+            layer_norm: self.learner.method.layer_norm(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = r#"
+experiment = "t"
+steps = 1000
+[task]
+name = "quadruped-reach"
+[learner]
+method = "adaptive-obgd"
+"#;
+
+    #[test]
+    fn defaults_and_round_trip() {
+        let c = RunConfig::from_toml(MIN, Path::new("min.toml")).unwrap();
+        assert_eq!(c.learner.lr(), 1.0);
+        assert_eq!(c.learner.entropy_coeff(), 0.01);
+        assert_eq!(c.eval.every, 10_000);
+        assert_eq!(c.task.max_episode_steps(), 200);
+        let again = RunConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap();
+        assert_eq!(c, again);
+    }
+
+    #[test]
+    fn preset_expands() {
+        let text = format!("{MIN}\n[scenario]\npreset = \"broken-leg\"\n");
+        let c = RunConfig::from_toml(&text, Path::new("x.toml")).unwrap();
+        assert_eq!(
+            c.scenario.perturbations,
+            vec![Perturbation::ActionMask { start: 500_000, end: None, indices: vec![2, 6, 10] }]
+        );
+        let again = RunConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap();
+        assert_eq!(c, again);
+    }
+
+    #[test]
+    fn errors_name_file_and_field() {
+        let e = RunConfig::from_toml(&MIN.replace("steps = 1000", "steps = 1000\nstesp = 3"), Path::new("a.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a.toml") && e.contains("stesp"), "{e}");
+        let e =
+            RunConfig::from_toml(&MIN.replace("adaptive-obgd", "sgd"), Path::new("b.toml")).unwrap_err().to_string();
+        assert!(e.contains("b.toml") && e.contains("sgd") && e.contains("obgd"), "{e}");
+        let e = RunConfig::from_toml(&format!("{MIN}gamma = 1.5\n"), Path::new("c.toml")).unwrap_err().to_string();
+        assert!(e.contains("learner.gamma") && e.contains("[0, 1]"), "{e}");
+        let text = format!("{MIN}\n[scenario]\npreset = \"impaired-joints\"\n");
+        let e = RunConfig::from_toml(&text, Path::new("d.toml")).unwrap_err().to_string();
+        assert!(e.contains("scenario.preset") && e.contains("QuadrupedReach"), "{e}");
+        let text = format!(
+            "{MIN}\n[[scenario.perturbations]]\nkind = \"action-mask\"\nstart = 5\nindices = [1]\ncolour = 3\n"
+        );
+        let e = RunConfig::from_toml(&text, Path::new("e.toml")).unwrap_err().to_string();
+        assert!(e.contains("colour"), "{e}");
+    }
+
+    #[test]
+    fn eval_schedule() {
+        let e = EvalConfig { every: 10, ..Default::default() };
+        assert_eq!(e.eval_steps(35), vec![0, 10, 20, 30]);
+        let e = EvalConfig { every: 10, at_start: false, ..Default::default() };
+        assert_eq!(e.eval_steps(30), vec![10, 20, 30]);
+    }
+
+    #[test]
+    fn activity_window() {
+        let p = Perturbation::GroundFriction { start: 10, end: Some(20), friction: -1.8 };
+        assert!(!p.active_at(9) && p.active_at(10) && p.active_at(19) && !p.active_at(20));
+    }
+}

@@ -1,0 +1,8 @@
+//! Shared pieces of streamrl: wire contracts, the config schema, networks, seeded RNG and IPC names.
+//!
+//! Math (`nn`) knows nothing of IPC; the IPC helpers (`ipc`) know nothing of physics.
+
+pub mod config;
+pub mod nn;
+pub mod rng;
+pub mod wire;
