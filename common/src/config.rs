@@ -125,6 +125,25 @@ pub struct ScenarioConfig {
     pub perturbations: Vec<Perturbation>,
 }
 
+impl ScenarioConfig {
+    /// Perturbations active for transition `t`.
+    pub fn active_at(&self, t: u64) -> impl Iterator<Item = &Perturbation> {
+        self.perturbations.iter().filter(move |p| p.active_at(t))
+    }
+
+    /// Phase of transition `t`: adaptation once any perturbation is active.
+    pub fn phase_at(&self, t: u64) -> crate::wire::Phase {
+        if self.active_at(t).next().is_some() { crate::wire::Phase::Adaptation } else { crate::wire::Phase::WarmStart }
+    }
+
+    /// The stream step whose world an evaluation of the weights after `k` updates sees: `k − 1`, the
+    /// last transition they learned from (0 for the initial weights), so the evaluation at
+    /// `k = start` is still unperturbed, as in the paper (spec `stream-ac.md` §6).
+    pub fn world_step_for_eval(k: u64) -> u64 {
+        k.saturating_sub(1)
+    }
+}
+
 /// Names accepted by `scenario.preset`.
 pub const SCENARIO_PRESETS: &[&str] = &["none", "broken-leg", "slippery-floor", "goal-shift", "impaired-joints"];
 
