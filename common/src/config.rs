@@ -79,6 +79,25 @@ pub enum TaskName {
 }
 
 impl TaskName {
+    /// (observation, action) sizes (spec `tasks.md` §2.4, §3.4, §4.4), known without building a world
+    /// so the learner never depends on the simulator.
+    pub fn dims(self) -> (usize, usize) {
+        match self {
+            TaskName::QuadrupedReach => (35, 12),
+            TaskName::PushCube => (35, 8),
+            TaskName::TransportBox => (77, 25),
+        }
+    }
+
+    /// Config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskName::QuadrupedReach => "quadruped-reach",
+            TaskName::PushCube => "push-cube",
+            TaskName::TransportBox => "transport-box",
+        }
+    }
+
     /// Episode length the task is registered with (spec `tasks.md` §2.1, §3.1, §4.1).
     pub fn default_max_episode_steps(self) -> u32 {
         match self {
@@ -373,6 +392,15 @@ pub struct LearnerConfig {
     /// Adam TD(0) options (used by `adam`).
     #[serde(default)]
     pub adam: AdamConfig,
+    /// Threads of the learner: 2 runs the critic's half of every step on a second core (each
+    /// network's working set then fits one core's L2); 1 runs everything on the caller's thread.
+    /// Results are bit-identical either way.
+    #[serde(default = "d_threads")]
+    pub threads: usize,
+}
+
+fn d_threads() -> usize {
+    2
 }
 
 fn d_hidden() -> usize {
@@ -565,8 +593,8 @@ impl EvalConfig {
         if self.at_start {
             v.push(0);
         }
-        if self.every > 0 {
-            v.extend((1..=steps / self.every).map(|i| i * self.every));
+        if let Some(n) = steps.checked_div(self.every) {
+            v.extend((1..=n).map(|i| i * self.every));
         }
         v
     }
@@ -710,6 +738,9 @@ impl RunConfig {
         }
         if l.hidden == 0 || l.hidden > 4096 {
             return Err(bad("learner.hidden", format!("expected a width in 1..=4096, got {}", l.hidden)));
+        }
+        if !(1..=2).contains(&l.threads) {
+            return Err(bad("learner.threads", format!("expected 1 or 2, got {}", l.threads)));
         }
         if l.hidden_layers == 0 || l.hidden_layers > 16 {
             return Err(bad("learner.hidden_layers", format!("expected 1..=16 layers, got {}", l.hidden_layers)));

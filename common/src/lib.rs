@@ -3,6 +3,9 @@
 //! Math (`nn`) knows nothing of IPC; the IPC helpers (`ipc`) know nothing of physics.
 
 pub mod config;
+pub mod ipc;
 pub mod nn;
+pub mod process;
+pub mod records;
 pub mod rng;
 pub mod wire;

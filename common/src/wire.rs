@@ -216,6 +216,14 @@ impl Step {
     }
 }
 
+/// Bits of [`Action::flags`].
+pub mod action_flags {
+    /// The learner has done all its steps: sim-proc stops after this message.
+    pub const STOP: u32 = 1;
+    /// All defined bits.
+    pub const ALL: u32 = STOP;
+}
+
 /// learner-proc → sim-proc: the action for the state of `Step{seq}`.
 ///
 /// `act_len == 0` acknowledges a terminated/truncated step (the episode is over; no action is needed).
@@ -229,6 +237,10 @@ pub struct Action {
     pub act_len: u32,
     /// Sequence number of the `Step` answered.
     pub seq: u64,
+    /// [`action_flags`] bits.
+    pub flags: u32,
+    /// Explicit padding.
+    pub reserved: u32,
     /// Action as the policy intended it (unclipped, unmasked); entries past `act_len` are zero.
     pub act: [f32; MAX_ACT],
 }
@@ -236,7 +248,7 @@ pub struct Action {
 impl Action {
     /// An empty action of our protocol version.
     pub fn empty() -> Self {
-        Self { protocol: PROTOCOL_VERSION, act_len: 0, seq: 0, act: [0.0; MAX_ACT] }
+        Self { protocol: PROTOCOL_VERSION, act_len: 0, seq: 0, flags: 0, reserved: 0, act: [0.0; MAX_ACT] }
     }
     /// The valid action.
     pub fn act(&self) -> &[f32] {
@@ -246,6 +258,9 @@ impl Action {
     pub fn validate(&self, act_dim: usize, ack_allowed: bool) -> Result<(), WireError> {
         const M: &str = "Action";
         check_protocol(M, self.protocol)?;
+        if self.flags & !action_flags::ALL != 0 {
+            return Err(WireError::Flags { message: M, bits: self.flags & !action_flags::ALL });
+        }
         let len = self.act_len as usize;
         let ok = (len == act_dim && act_dim <= MAX_ACT) || (ack_allowed && len == 0);
         if !ok {
@@ -259,7 +274,7 @@ impl Action {
 /// learner-proc → eval-proc: header of a weight snapshot; the payload is the actor's flat `[f32]`
 /// (layout [`crate::nn::Arch::actor_tensors`]).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("streamrl::SnapshotHeader")]
 pub struct SnapshotHeader {
     /// [`PROTOCOL_VERSION`].
@@ -362,7 +377,7 @@ pub struct Status {
 }
 
 const _: () = assert!(core::mem::size_of::<Step>() == 48 + 4 * MAX_OBS);
-const _: () = assert!(core::mem::size_of::<Action>() == 16 + 4 * MAX_ACT);
+const _: () = assert!(core::mem::size_of::<Action>() == 24 + 4 * MAX_ACT);
 
 #[cfg(test)]
 mod tests {

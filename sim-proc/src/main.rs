@@ -1,1 +1,70 @@
-fn main() {}
+//! sim-proc: the training world. Publishes every transition as a `Step` into shared memory and applies
+//! the learner's `Action` (ARCHITECTURE.md). A thin loop over [`sim_proc::stream::TrainingWorld`].
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use common::config::RunConfig;
+use common::ipc::{self, STREAM_BUFFER, names};
+use common::process::{ProcArgs, init_logging};
+use common::records::EpisodesCsv;
+use common::wire::{Action, Step};
+use sim_proc::stream::{Advance, TrainingWorld};
+
+fn main() -> ExitCode {
+    init_logging();
+    match run(ProcArgs::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            tracing::error!("sim-proc: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
+    ipc::die_with_parent();
+    let stop = ipc::termination_flag();
+    let cfg = RunConfig::load(&args.config_path())?;
+    let episodes = EpisodesCsv::create(&args.run_dir.join("episodes.csv"))?;
+    let mut world = TrainingWorld::new(&cfg, Some(episodes))?;
+    if let Some(v) = args.protocol_version {
+        world.set_protocol_version(v);
+    }
+    let waiter = args.waiter(&cfg);
+    let node = args.namespace().node("sim-proc")?;
+    let steps = ipc::outbox::<Step>(&node, names::STEP, STREAM_BUFFER, args.notify(&cfg))?;
+    let actions = ipc::inbox::<Action>(&node, names::ACTION, STREAM_BUFFER)?;
+    steps.wait_for_subscribers(1, Duration::from_secs(60), "learner-proc to subscribe to steps", &stop)?;
+    tracing::info!("sim-proc: streaming {} (obs {}, act {})", cfg.task.name.name(), world.obs_dim(), world.act_dim());
+
+    steps.try_send_with(Step::empty(), |m| -> Result<bool, sim_proc::stream::StreamError> {
+        world.begin(m);
+        Ok(true)
+    })?;
+    loop {
+        let t0 = Instant::now();
+        let action = match actions.receive_wait(&waiter, &stop, None) {
+            Ok(a) => a,
+            Err(ipc::IpcError::Interrupted) => {
+                world.flush()?;
+                tracing::warn!("sim-proc: interrupted at step {}", world.step_count());
+                return Ok(ExitCode::from(130));
+            }
+            Err(e) => return Err(e.into()),
+        };
+        world.latency.record("wait_action", t0.elapsed());
+        let sent = steps
+            .try_send_with(Step::empty(), |m| world.advance(&action, m).map(|a| a == Advance::Continue))
+            .with_context(|| format!("at stream step {}", world.step_count()))?;
+        drop(action);
+        if !sent {
+            break;
+        }
+    }
+    world.latency.write(&args.run_dir, "sim")?;
+    tracing::info!("sim-proc: done after {} steps", world.step_count());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,255 @@
+//! What a run writes: `eval.csv` and `episodes.csv` (one row per event, flushed at once so nothing is
+//! lost when a process dies), and per-stage latency histograms written as a summary at the end.
+
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use crate::wire::{EvalReport, Phase};
+
+/// A record file could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {source}")]
+pub struct RecordError {
+    /// File concerned.
+    pub path: PathBuf,
+    /// Underlying error.
+    pub source: std::io::Error,
+}
+
+fn open(path: &Path, header: &str) -> Result<File, RecordError> {
+    let err = |source| RecordError { path: path.to_path_buf(), source };
+    let mut f = OpenOptions::new().create(true).write(true).truncate(true).open(path).map_err(err)?;
+    writeln!(f, "{header}").map_err(err)?;
+    f.flush().map_err(err)?;
+    Ok(f)
+}
+
+/// Header of `eval.csv`. Every column but the last is deterministic for a given config and seed.
+pub const EVAL_HEADER: &str = "step,phase,success_rate,mean_return,mean_length,episodes,wall_seconds";
+/// Header of `episodes.csv`.
+pub const EPISODES_HEADER: &str = "episode,end_step,return,length,success,terminated,truncated,phase";
+
+/// `eval.csv`: one row per evaluated snapshot.
+pub struct EvalCsv {
+    file: File,
+    path: PathBuf,
+}
+
+impl EvalCsv {
+    /// Create (truncate) the file and write its header.
+    pub fn create(path: &Path) -> Result<Self, RecordError> {
+        Ok(Self { file: open(path, EVAL_HEADER)?, path: path.to_path_buf() })
+    }
+
+    /// Append one row and flush it to the OS.
+    pub fn append(&mut self, r: &EvalReport) -> Result<(), RecordError> {
+        writeln!(
+            self.file,
+            "{},{},{},{},{},{},{:.3}",
+            r.step,
+            Phase::from_u32(r.phase).name(),
+            r.success_rate,
+            r.mean_return,
+            r.mean_length,
+            r.episodes,
+            r.wall_seconds
+        )
+        .and_then(|_| self.file.flush())
+        .map_err(|source| RecordError { path: self.path.clone(), source })
+    }
+}
+
+/// One finished training episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeRecord {
+    /// Episode index.
+    pub episode: u64,
+    /// Stream step of its last transition (1-based count of transitions so far).
+    pub end_step: u64,
+    /// Undiscounted return.
+    pub ret: f64,
+    /// Length in steps.
+    pub length: u32,
+    /// Success at the final step.
+    pub success: bool,
+    /// Ended terminal.
+    pub terminated: bool,
+    /// Ended by the time limit.
+    pub truncated: bool,
+    /// Phase of its last transition.
+    pub phase: Phase,
+}
+
+/// `episodes.csv`: one row per finished training episode.
+pub struct EpisodesCsv {
+    file: std::io::BufWriter<File>,
+    path: PathBuf,
+}
+
+impl EpisodesCsv {
+    /// Create (truncate) the file and write its header.
+    pub fn create(path: &Path) -> Result<Self, RecordError> {
+        Ok(Self { file: std::io::BufWriter::new(open(path, EPISODES_HEADER)?), path: path.to_path_buf() })
+    }
+
+    /// Append one row (buffered; flushed by [`Self::flush`], on every eval and at the end).
+    pub fn append(&mut self, e: &EpisodeRecord) -> Result<(), RecordError> {
+        writeln!(
+            self.file,
+            "{},{},{},{},{},{},{},{}",
+            e.episode,
+            e.end_step,
+            e.ret as f32,
+            e.length,
+            e.success as u8,
+            e.terminated as u8,
+            e.truncated as u8,
+            e.phase.name()
+        )
+        .map_err(|source| RecordError { path: self.path.clone(), source })
+    }
+
+    /// Flush buffered rows to the OS.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.file.flush().map_err(|source| RecordError { path: self.path.clone(), source })
+    }
+}
+
+/// Per-stage latency histograms (µs resolution, 1 µs .. 60 s), in the spirit of rapier's `counters`:
+/// a timer per stage of a process's loop, summarised at the end.
+pub struct Latency {
+    stages: Vec<(&'static str, hdrhistogram::Histogram<u64>)>,
+}
+
+impl Default for Latency {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Latency {
+    /// No stages yet.
+    pub fn new() -> Self {
+        Self { stages: Vec::new() }
+    }
+
+    fn stage(&mut self, name: &'static str) -> &mut hdrhistogram::Histogram<u64> {
+        let i = match self.stages.iter().position(|(n, _)| *n == name) {
+            Some(i) => i,
+            None => {
+                let h = hdrhistogram::Histogram::new_with_bounds(1, 60_000_000, 3).expect("valid bounds");
+                self.stages.push((name, h));
+                self.stages.len() - 1
+            }
+        };
+        &mut self.stages[i].1
+    }
+
+    /// Record one duration of `stage` (in nanoseconds resolution rounded to 1/10 µs).
+    pub fn record(&mut self, stage: &'static str, d: Duration) {
+        let tenth_us = (d.as_nanos() / 100).clamp(1, 600_000_000) as u64;
+        // Saturates instead of failing for out-of-range values.
+        self.stage(stage).saturating_record(tenth_us);
+    }
+
+    /// Summary rows: stage, count, mean, p50, p90, p99, p99.9, max (µs).
+    pub fn summary(&self, process: &str) -> String {
+        let mut s = String::from("process,stage,count,mean_us,p50_us,p90_us,p99_us,p999_us,max_us\n");
+        for (name, h) in &self.stages {
+            let q = |p: f64| h.value_at_quantile(p) as f64 / 10.0;
+            s.push_str(&format!(
+                "{process},{name},{},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1}\n",
+                h.len(),
+                h.mean() / 10.0,
+                q(0.5),
+                q(0.9),
+                q(0.99),
+                q(0.999),
+                h.max() as f64 / 10.0
+            ));
+        }
+        s
+    }
+
+    /// Quantile of a stage in µs, if recorded.
+    pub fn quantile_us(&self, stage: &str, q: f64) -> Option<f64> {
+        self.stages.iter().find(|(n, _)| *n == stage).map(|(_, h)| h.value_at_quantile(q) as f64 / 10.0)
+    }
+
+    /// Write the summary to `<dir>/latency-<process>.csv`.
+    pub fn write(&self, dir: &Path, process: &str) -> Result<(), RecordError> {
+        let path = dir.join(format!("latency-{process}.csv"));
+        std::fs::write(&path, self.summary(process)).map_err(|source| RecordError { path, source })
+    }
+}
+
+/// Throughput of a stream, measured over the learner's main loop (written to `<run-dir>/stream.json`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StreamTiming {
+    /// Updates done.
+    pub steps: u64,
+    /// Seconds from the first step to the last.
+    pub seconds: f64,
+}
+
+impl StreamTiming {
+    /// Steps per second.
+    pub fn steps_per_second(&self) -> f64 {
+        if self.seconds > 0.0 { self.steps as f64 / self.seconds } else { 0.0 }
+    }
+
+    /// Write `<dir>/stream.json`.
+    pub fn write(&self, dir: &Path) -> Result<(), RecordError> {
+        let path = dir.join("stream.json");
+        let text = serde_json::to_string(self).expect("serialises");
+        std::fs::write(&path, text).map_err(|source| RecordError { path, source })
+    }
+
+    /// Read `<dir>/stream.json`.
+    pub fn read(dir: &Path) -> Option<Self> {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("stream.json")).ok()?).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eval_rows_are_flushed_immediately() {
+        let dir = std::env::temp_dir().join(format!("streamrl-records-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("eval.csv");
+        let mut csv = EvalCsv::create(&p).unwrap();
+        let r = EvalReport {
+            protocol: crate::wire::PROTOCOL_VERSION,
+            phase: 1,
+            step: 10,
+            index: 0,
+            episodes: 50,
+            successes: 25,
+            success_rate: 0.5,
+            mean_return: 12.5,
+            mean_length: 100.0,
+            wall_seconds: 1.25,
+        };
+        csv.append(&r).unwrap();
+        // Read back while the writer is still open: the row must already be there.
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert_eq!(text, format!("{EVAL_HEADER}\n10,adaptation,0.5,12.5,100,50,1.250\n"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn latency_quantiles() {
+        let mut l = Latency::new();
+        for us in 1..=100u64 {
+            l.record("update", Duration::from_micros(us));
+        }
+        let p50 = l.quantile_us("update", 0.5).unwrap();
+        assert!((49.0..=51.0).contains(&p50), "{p50}");
+        assert!(l.summary("learner").contains("learner,update,100,"));
+    }
+}

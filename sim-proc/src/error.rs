@@ -1,0 +1,52 @@
+//! Errors of the simulation library. Each names the file, element or config field at fault and what
+//! was expected.
+
+use std::path::PathBuf;
+
+use common::config::TaskName;
+
+/// Something the simulation cannot be built from.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A robot description file could not be read.
+    #[error("{path}: cannot read robot description: {source}")]
+    Io {
+        /// File that failed.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The URDF is not well-formed XML or does not follow the URDF schema.
+    #[error("{path}: malformed URDF: {message}")]
+    Urdf {
+        /// File that failed.
+        path: PathBuf,
+        /// What the URDF parser reported (it names the element).
+        message: String,
+    },
+    /// The URDF parses but lacks something the task needs (a joint, link or named collider), or has
+    /// it in an unsupported form.
+    #[error("{path}: {element}: {message}")]
+    Robot {
+        /// File that failed.
+        path: PathBuf,
+        /// The element, e.g. `joint "LF_HAA"` or `collision "LF_FOOT"`.
+        element: String,
+        /// What was expected.
+        message: String,
+    },
+    /// The task has no simulation yet.
+    #[error("task {task:?} is not simulated by sim-proc yet; available: quadruped-reach")]
+    UnsupportedTask {
+        /// The task asked for.
+        task: TaskName,
+    },
+    /// A perturbation does not fit the task (e.g. an action index out of range).
+    #[error("scenario.perturbations[{index}]: {message}")]
+    Scenario {
+        /// Position of the perturbation in `scenario.perturbations`.
+        index: usize,
+        /// What was expected.
+        message: String,
+    },
+}

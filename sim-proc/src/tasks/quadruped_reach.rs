@@ -1,0 +1,486 @@
+//! `quadruped-reach`: ManiSkill3's AnymalC-Reach-v1 (spec `tasks.md` §2) on our ANYmal C URDF.
+//!
+//! Walk the robot's base to within 0.35 m of a goal 2–3 m ahead within 200 control steps (10 s),
+//! without the base touching anything. 35 observations, 12 delta-position actions.
+
+use std::path::Path;
+
+use rand::RngExt;
+use rapier3d::prelude::*;
+
+use crate::error::SimError;
+use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
+use crate::scenario::{Effects, clip_action};
+use crate::world::{PhysicsState, PointWeight, World, WorldSettings};
+use common::rng::StreamRng;
+
+/// The robot description, embedded so the binaries need no asset path at run time.
+pub const URDF: &str = include_str!("../../assets/anymal_c.urdf");
+/// Where [`URDF`] lives in the repository (named in errors; the MuJoCo benchmark loads the same file).
+pub const URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/anymal_c.urdf");
+
+/// Actuated joints in action/qpos order (`tasks.md` §2.3): indices 2, 6, 10 are the left-hind leg.
+pub const JOINT_NAMES: [&str; 12] = [
+    "LF_HAA", "RF_HAA", "LH_HAA", "RH_HAA", "LF_HFE", "RF_HFE", "LH_HFE", "RH_HFE", "LF_KFE", "RF_KFE", "LH_KFE",
+    "RH_KFE",
+];
+/// Number of actions.
+pub const ACT_DIM: usize = 12;
+/// Number of observations (`tasks.md` §2.4).
+pub const OBS_DIM: usize = 35;
+/// The "standing" keyframe's joint positions (`tasks.md` §2.5).
+pub const STANDING_QPOS: [f32; 12] = [0.03, -0.03, 0.03, -0.03, 0.4, 0.4, -0.4, -0.4, -0.8, -0.8, 0.8, 0.8];
+/// The keyframe's base height, m (`tasks.md` §2.5).
+pub const STANDING_HEIGHT: f32 = 0.545;
+/// Δq per unit action, rad (`pd_joint_delta_pos`, ±0.225, `tasks.md` §2.2).
+pub const ACTION_SCALE: f32 = 0.225;
+/// Drive gains, all 12 joints (`tasks.md` §2.2).
+pub const DRIVE_GAINS: PdGains = PdGains { stiffness: 80.0, damping: 2.0, force_limit: 100.0 };
+/// Physics steps per control step: 100 Hz / 20 Hz (`tasks.md` §2.1).
+pub const SUBSTEPS: usize = 5;
+/// Physics step, s.
+pub const DT: f32 = 0.01;
+/// Foot material friction (`tasks.md` §2.8).
+pub const FOOT_FRICTION: f32 = 2.0;
+/// Every other material, including the ground (ManiSkill default, `tasks.md` §1).
+pub const DEFAULT_FRICTION: f32 = 0.3;
+/// The only mass that feels gravity: ManiSkill's `base` link (`tasks.md` §2.2, §7 pitfall 1) ...
+pub const BASE_LINK_MASS: f32 = 6.222;
+/// ... at that link's own COM, in the base frame (`tasks.md` §5.1a).
+pub const BASE_LINK_COM: [f32; 3] = [-0.018, -0.002, 0.024];
+/// Success radius, m (`tasks.md` §2.6).
+pub const SUCCESS_RADIUS: f32 = 0.35;
+/// Net contact force above which the base has fallen / a knee touches, N (`tasks.md` §2.6, §2.7).
+pub const CONTACT_FORCE_THRESHOLD: f32 = 1.0;
+/// Goal x ~ U(GOAL_X) (`tasks.md` §2.5).
+pub const GOAL_X: [f32; 2] = [2.0, 3.0];
+/// Goal y ~ U(GOAL_Y).
+pub const GOAL_Y: [f32; 2] = [-1.0, 1.0];
+/// Base speeds beyond this (m/s) are no longer a walking robot but a solver blow-up; the step is then
+/// reported as a fail.
+pub const DIVERGED_SPEED: f32 = 50.0;
+
+/// The world's physics settings, chosen by measurement (hold policy, 200 steps; see the closing note of
+/// issue 3): rapier's defaults (4 iterations, 1 PGS, 1 stabilisation) let the impulse joints creep (max
+/// joint error 0.094 rad, yaw drift 0.087 rad, base 0.521 m) at ≈ 200 µs per control step; 3 iterations
+/// of 2 PGS passes without the stabilisation pass hold the pose like the multibody model does (0.034 rad,
+/// 0.0005 rad, 0.537 m) at ≈ 160 µs.
+pub const SOLVER: WorldSettings = WorldSettings {
+    dt: DT,
+    solver_iterations: 3,
+    internal_pgs_iterations: 2,
+    stabilization_iterations: 0,
+    ground_friction: DEFAULT_FRICTION,
+};
+
+const LEGS: [&str; 4] = ["LF", "RF", "LH", "RH"];
+
+/// How to start an episode other than from the keyframe with a random goal (tests, diagnostics).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ResetOptions {
+    /// Put the base here instead of at (0, 0, 0.545) upright; the legs keep the standing keyframe.
+    pub base_pose: Option<Pose>,
+    /// Use this goal (x, y) instead of the drawn one (the draw still happens, so the rng advances alike).
+    pub goal: Option<[f32; 2]>,
+}
+
+/// The terms of the dense reward (`tasks.md` §2.7), as computed for the last step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RewardTerms {
+    /// ‖goal_xy − base_xy‖, m.
+    pub distance: f32,
+    /// Base vertical velocity, m/s (world).
+    pub vel_z: f32,
+    /// Base roll and pitch rates ω_x, ω_y, rad/s (world).
+    pub angvel_xy: [f32; 2],
+    /// Some knee collider's net contact force exceeds 1 N.
+    pub knee_contact: bool,
+    /// ‖q − q_standing‖₂, rad.
+    pub pose_deviation: f32,
+    /// The base has fallen (reward 0).
+    pub fail: bool,
+}
+
+impl RewardTerms {
+    /// ManiSkill's dense reward: 1 + 2·(1 − tanh d) − 2·v_z² − 0.05·(ω_x² + ω_y²) − 1·contact
+    /// − 0.05·‖q − q_stand‖, and 0 on a fall (`tasks.md` §2.7).
+    pub fn dense(&self) -> f32 {
+        if self.fail {
+            return 0.0;
+        }
+        let reach = 1.0 - self.distance.tanh();
+        let [wx, wy] = self.angvel_xy;
+        let penalty = -2.0 * self.vel_z * self.vel_z
+            - 0.05 * (wx * wx + wy * wy)
+            - if self.knee_contact { 1.0 } else { 0.0 }
+            - 0.05 * self.pose_deviation;
+        1.0 + 2.0 * reach + penalty
+    }
+
+    /// `normalized_dense` = dense / 3, the reward the paper trains on.
+    pub fn normalized(&self) -> f32 {
+        self.dense() / 3.0
+    }
+}
+
+/// What one control step produced (see [`crate::StepOutcome`] for the flags' meaning).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Normalised dense reward.
+    pub reward: f32,
+    /// success ∨ fail.
+    pub terminated: bool,
+    /// 200 steps elapsed.
+    pub truncated: bool,
+    /// Within 0.35 m of the goal and not fallen.
+    pub success: bool,
+    /// Base touching something (or the simulation diverged).
+    pub fail: bool,
+}
+
+/// The task's world, robot and episode state.
+pub struct QuadrupedReach {
+    world: World,
+    robot: Robot,
+    /// The world at the standing keyframe, restored by every reset.
+    initial: PhysicsState,
+    base: RigidBodyHandle,
+    base_collider: ColliderHandle,
+    knees: [ColliderHandle; 4],
+    feet: [ColliderHandle; 4],
+    base_mass: MassProperties,
+    max_episode_steps: u32,
+    effects: Effects,
+    gains: [PdGains; ACT_DIM],
+    goal: [f32; 2],
+    goal_offset: [f32; 2],
+    elapsed: u32,
+    q: [f32; ACT_DIM],
+    qd: [f32; ACT_DIM],
+    targets: [f32; ACT_DIM],
+    obs: [f32; OBS_DIM],
+    terms: RewardTerms,
+    base_force: f32,
+    diverged: bool,
+}
+
+impl QuadrupedReach {
+    /// The task on the embedded URDF with impulse joints (see [`JointModel`] for why).
+    pub fn new(max_episode_steps: u32) -> Result<Self, SimError> {
+        Self::with_robot(URDF, Path::new(URDF_PATH), JointModel::Impulse, max_episode_steps)
+    }
+
+    /// The task on another ANYmal-like URDF (same joint and collider names) or joint model.
+    pub fn with_robot(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        let mut world = World::new(&SOLVER);
+        let feet_names: Vec<String> = LEGS.iter().map(|l| format!("{l}_FOOT")).collect();
+        let friction: Vec<(&str, f32)> = feet_names.iter().map(|n| (n.as_str(), FOOT_FRICTION)).collect();
+        let root_pose = standing_pose();
+        let spec = RobotSpec {
+            urdf,
+            source,
+            actuated: &JOINT_NAMES,
+            joint_model,
+            root_pose,
+            fixed_root: false,
+            default_friction: DEFAULT_FRICTION,
+            friction_by_collider: &friction,
+        };
+        let robot = Robot::insert(&mut world, &spec)?;
+        let need = |name: &str| {
+            robot.collider(name).ok_or_else(|| SimError::Robot {
+                path: source.to_path_buf(),
+                element: format!("collision \"{name}\""),
+                message: "missing (the task reads its contacts)".into(),
+            })
+        };
+        let base_collider = need("base")?;
+        let knees = [need("LF_KNEE")?, need("RF_KNEE")?, need("LH_KNEE")?, need("RH_KNEE")?];
+        let feet = [need("LF_FOOT")?, need("RF_FOOT")?, need("LH_FOOT")?, need("RH_FOOT")?];
+        let base = robot.root().body;
+        let base_mass = {
+            let b = &mut world.state.bodies[base];
+            b.recompute_mass_properties_from_colliders(&world.state.colliders);
+            b.mass_properties().local_mprops
+        };
+        robot.place(&mut world, root_pose, &STANDING_QPOS);
+        robot.set_drive_targets(&mut world, &STANDING_QPOS, &[DRIVE_GAINS; ACT_DIM]);
+        let initial = world.snapshot();
+        let mut task = Self {
+            world,
+            robot,
+            initial,
+            base,
+            base_collider,
+            knees,
+            feet,
+            base_mass,
+            max_episode_steps,
+            effects: Effects::none(ACT_DIM),
+            gains: [DRIVE_GAINS; ACT_DIM],
+            goal: [2.5, 0.0],
+            goal_offset: [0.0, 0.0],
+            elapsed: 0,
+            q: STANDING_QPOS,
+            qd: [0.0; ACT_DIM],
+            targets: STANDING_QPOS,
+            obs: [0.0; OBS_DIM],
+            terms: RewardTerms::default(),
+            base_force: 0.0,
+            diverged: false,
+        };
+        task.apply_world_effects();
+        task.observe();
+        Ok(task)
+    }
+
+    /// Make the world what `effects` say, at once: ground friction, payload, motor strength. The goal
+    /// offset is only stored; the next reset latches it.
+    pub fn set_effects(&mut self, effects: &Effects) {
+        self.effects.clone_from(effects);
+        self.apply_world_effects();
+    }
+
+    fn apply_world_effects(&mut self) {
+        let e = &self.effects;
+        self.world.set_ground_friction(e.ground_friction.unwrap_or(DEFAULT_FRICTION));
+        for (g, &s) in self.gains.iter_mut().zip(&e.motor_strength) {
+            *g = DRIVE_GAINS.scaled(s);
+        }
+        let payload = e.payload_mass;
+        let base_link = Vector::from(BASE_LINK_COM);
+        self.world.weights.clear();
+        self.world.weights.push(PointWeight { body: self.base, mass: BASE_LINK_MASS, local_point: base_link });
+        let body = &mut self.world.state.bodies[self.base];
+        let mut mass = self.base_mass;
+        if payload > 0.0 {
+            // A point mass at the base frame's origin, carried and weighed like the base link.
+            mass += MassProperties::new(Vector::ZERO, payload, Vector::ZERO);
+            self.world.weights.push(PointWeight { body: self.base, mass: payload, local_point: Vector::ZERO });
+        }
+        if body.mass_properties().local_mprops != mass {
+            body.set_additional_mass_properties(mass, false);
+            body.recompute_mass_properties_from_colliders(&self.world.state.colliders);
+        }
+    }
+
+    /// Start an episode from the standing keyframe (restoring the world's initial state, so history
+    /// never leaks into an episode), with a goal drawn from `rng`: x ~ U(2, 3), y ~ U(−1, 1), plus the
+    /// goal offset in force.
+    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        self.reset_with(rng, &ResetOptions::default())
+    }
+
+    /// [`Self::reset`] with overrides.
+    pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
+        self.world.restore(&self.initial);
+        self.apply_world_effects();
+        if let Some(pose) = options.base_pose {
+            self.robot.place(&mut self.world, pose, &STANDING_QPOS);
+        }
+        self.goal_offset = self.effects.goal_offset;
+        // Same draw order as ManiSkill: x first, then y (`tasks.md` §2.5).
+        let ux: f32 = rng.random();
+        let uy: f32 = rng.random();
+        self.goal = [
+            GOAL_X[0] + (GOAL_X[1] - GOAL_X[0]) * ux + self.goal_offset[0],
+            GOAL_Y[0] + (GOAL_Y[1] - GOAL_Y[0]) * uy + self.goal_offset[1],
+        ];
+        if let Some(goal) = options.goal {
+            self.goal = goal;
+        }
+        self.elapsed = 0;
+        self.diverged = false;
+        self.observe();
+        &self.obs
+    }
+
+    /// One control step with an action already through the scenario (clipped again here): target =
+    /// current q + 0.225·a, held for 5 physics steps, then success, fail, reward and observation.
+    pub fn step(&mut self, action: &[f32]) -> StepReport {
+        self.robot.joint_positions(&self.world, &mut self.q);
+        for ((t, &q), &a) in self.targets.iter_mut().zip(&self.q).zip(action) {
+            *t = q + ACTION_SCALE * clip_action(a);
+        }
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        for _ in 0..SUBSTEPS {
+            self.world.step();
+        }
+        self.elapsed += 1;
+        self.observe();
+        let success = self.obs[30] > 0.5;
+        let fail = self.terms.fail;
+        StepReport {
+            reward: self.terms.normalized(),
+            terminated: success || fail,
+            truncated: self.elapsed >= self.max_episode_steps,
+            success,
+            fail,
+        }
+    }
+
+    /// Read the state; compute success, fail, the reward terms and the observation.
+    fn observe(&mut self) {
+        self.robot.joint_positions(&self.world, &mut self.q);
+        self.robot.joint_velocities(&self.world, &mut self.qd);
+        let body = &self.world.state.bodies[self.base];
+        let p = body.translation();
+        // ManiSkill's root velocity is that of the base link's COM (PhysX link velocity).
+        let com = body.position() * Vector::from(BASE_LINK_COM);
+        let v = body.velocity_at_point(com);
+        let w = body.angvel();
+        self.base_force = self.world.net_contact_force(self.base_collider).length();
+        let knee_contact =
+            self.knees.iter().any(|&k| self.world.net_contact_force(k).length() > CONTACT_FORCE_THRESHOLD);
+        let to_goal = [self.goal[0] - p.x, self.goal[1] - p.y];
+        let distance = (to_goal[0] * to_goal[0] + to_goal[1] * to_goal[1]).sqrt();
+        let pose_deviation = self.q.iter().zip(&STANDING_QPOS).map(|(q, s)| (q - s) * (q - s)).sum::<f32>().sqrt();
+
+        let o = &mut self.obs;
+        o[0..12].copy_from_slice(&self.q);
+        o[12..24].copy_from_slice(&self.qd);
+        o[24..27].copy_from_slice(&[v.x, v.y, v.z]);
+        o[27..30].copy_from_slice(&[w.x, w.y, w.z]);
+        o[31..33].copy_from_slice(&self.goal);
+        o[33..35].copy_from_slice(&to_goal);
+
+        self.diverged |=
+            self.world.diverged() || !o.iter().all(|x| x.is_finite()) || !p.is_finite() || v.length() > DIVERGED_SPEED;
+        if self.diverged {
+            // Never hand NaN or a blown-up state to a learner: report a fall and a neutral observation.
+            for x in o.iter_mut() {
+                *x = if x.is_finite() { x.clamp(-DIVERGED_SPEED, DIVERGED_SPEED) } else { 0.0 };
+            }
+        }
+        let fail = self.diverged || self.base_force > CONTACT_FORCE_THRESHOLD;
+        let success = distance < SUCCESS_RADIUS && !fail;
+        o[30] = if success { 1.0 } else { 0.0 };
+        self.terms = RewardTerms { distance, vel_z: v.z, angvel_xy: [w.x, w.y], knee_contact, pose_deviation, fail };
+        if self.diverged {
+            self.terms = RewardTerms { fail: true, ..Default::default() };
+        }
+    }
+
+    /// The current observation (35, `tasks.md` §2.4 order).
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// The reward terms of the last step (or of the reset state).
+    pub fn reward_terms(&self) -> RewardTerms {
+        self.terms
+    }
+
+    /// The action that drives every joint back to the standing keyframe: (q_stand − q)/0.225, clipped.
+    pub fn hold_action(&self) -> [f32; ACT_DIM] {
+        let mut q = [0.0; ACT_DIM];
+        self.robot.joint_positions(&self.world, &mut q);
+        std::array::from_fn(|i| ((STANDING_QPOS[i] - q[i]) / ACTION_SCALE).clamp(-1.0, 1.0))
+    }
+
+    /// Base frame origin, world, m.
+    pub fn base_position(&self) -> [f32; 3] {
+        self.world.state.bodies[self.base].translation().into()
+    }
+
+    /// Base orientation as (roll, pitch, yaw), rad.
+    pub fn base_roll_pitch_yaw(&self) -> [f32; 3] {
+        let (yaw, pitch, roll) = self.world.state.bodies[self.base].rotation().to_euler(rapier3d::glamx::EulerRot::ZYX);
+        [roll, pitch, yaw]
+    }
+
+    /// Joint positions (action order), rad.
+    pub fn joint_positions(&self) -> [f32; ACT_DIM] {
+        self.q
+    }
+
+    /// Drive targets of the last step (action order), rad.
+    pub fn drive_targets(&self) -> [f32; ACT_DIM] {
+        self.targets
+    }
+
+    /// Drive gains in force (after any motor-strength perturbation), action order.
+    pub fn drive_gains(&self) -> [PdGains; ACT_DIM] {
+        self.gains
+    }
+
+    /// The goal (x, y), m.
+    pub fn goal(&self) -> [f32; 2] {
+        self.goal
+    }
+
+    /// The goal offset latched at the last reset.
+    pub fn goal_offset(&self) -> [f32; 2] {
+        self.goal_offset
+    }
+
+    /// Control steps since the reset.
+    pub fn elapsed_steps(&self) -> u32 {
+        self.elapsed
+    }
+
+    /// Net contact force on the base collider in the last physics step, N.
+    pub fn base_contact_force(&self) -> f32 {
+        self.base_force
+    }
+
+    /// Net contact force on each foot sphere in the last physics step, N (LF, RF, LH, RH).
+    pub fn foot_contact_forces(&self) -> [f32; 4] {
+        self.feet.map(|f| self.world.net_contact_force(f).length())
+    }
+
+    /// The foot–ground friction coefficient the world gives the solver: PhysX's average of the foot
+    /// material (2.0) and the ground material, clamped at 0 (1.15 normally, 0.1 on the slippery floor).
+    pub fn ground_foot_friction(&self) -> f32 {
+        self.world.pair_friction(self.world.ground(), self.feet[0])
+    }
+
+    /// The friction coefficients in the solver's foot–ground contact manifolds of the last physics step
+    /// (read back from rapier's narrow phase; empty for feet in the air).
+    pub fn solver_foot_frictions(&self) -> Vec<f32> {
+        self.feet.iter().flat_map(|&f| self.world.solver_frictions(self.world.ground(), f)).collect()
+    }
+
+    /// The friction coefficients in every solver manifold touching the ground in the last physics step.
+    pub fn solver_ground_frictions(&self) -> Vec<f32> {
+        let ground = self.world.ground();
+        self.world
+            .state
+            .narrow_phase
+            .contact_pairs_with(ground)
+            .flat_map(|p| {
+                p.solver_manifolds().iter().filter(|m| !m.data.solver_contacts.is_empty()).map(|m| m.data.friction)
+            })
+            .collect()
+    }
+
+    /// Total mass of the base body (composite + payload), kg.
+    pub fn base_mass(&self) -> f32 {
+        self.world.state.bodies[self.base].mass()
+    }
+
+    /// Whether the simulation blew up in this episode (reported as a fail).
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// The world (read-only), for diagnostics.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The robot's handles and frames.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+}
+
+/// The keyframe's base pose: (0, 0, 0.545), upright.
+pub fn standing_pose() -> Pose {
+    Pose::from_translation(Vector::new(0.0, 0.0, STANDING_HEIGHT))
+}

@@ -1,0 +1,277 @@
+//! A rapier world as ManiSkill's scenes are set up: z-up, a ground plane at z = 0, 100 Hz physics
+//! (spec `tasks.md` §1), no sleeping, per-link gravity, PhysX-style friction.
+//!
+//! All evolving state lives in [`PhysicsState`], a plain `Clone` struct of rapier's sets, so a world can
+//! be snapshotted and restored bit-exactly (resets restore the state taken after the scene was built;
+//! a later checkpoint/resume serialises the same struct).
+
+use rapier3d::prelude::*;
+
+use crate::friction::FrictionCombine;
+
+/// Standard gravity, pointing down the world z axis (URDF and ManiSkill are z-up; rapier's default is −y).
+pub const GRAVITY: Vector = Vector::new(0.0, 0.0, -9.81);
+
+/// Collision group of robot colliders. Robots collide with the environment only: ManiSkill loads the
+/// robots of these tasks with self-collisions disabled (`tasks.md` §2.2).
+pub const ROBOT_GROUP: Group = Group::GROUP_1;
+/// Collision group of the ground and other scene objects.
+pub const SCENE_GROUP: Group = Group::GROUP_2;
+
+/// Everything in a world that changes while it runs. Cloning it is a complete snapshot.
+#[derive(Clone)]
+pub struct PhysicsState {
+    /// Active-body bookkeeping.
+    pub islands: IslandManager,
+    /// Broad phase.
+    pub broad_phase: BroadPhaseBvh,
+    /// Contact pairs and manifolds (with warm-start impulses).
+    pub narrow_phase: NarrowPhase,
+    /// Rigid bodies.
+    pub bodies: RigidBodySet,
+    /// Colliders.
+    pub colliders: ColliderSet,
+    /// Joints in maximal coordinates.
+    pub impulse_joints: ImpulseJointSet,
+    /// Joints in reduced coordinates.
+    pub multibody_joints: MultibodyJointSet,
+    /// Unused by these tasks, but part of rapier's step.
+    pub soft_bodies: SoftBodySet,
+    /// Unused (CCD is off, as in ManiSkill), but part of rapier's step.
+    pub ccd_solver: CCDSolver,
+}
+
+impl PhysicsState {
+    fn new() -> Self {
+        Self {
+            islands: IslandManager::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            bodies: RigidBodySet::new(),
+            colliders: ColliderSet::new(),
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints: MultibodyJointSet::new(),
+            soft_bodies: SoftBodySet::new(),
+            ccd_solver: CCDSolver::new(),
+        }
+    }
+
+    /// Overwrite `self` with `other`, reusing allocations.
+    pub fn restore_from(&mut self, other: &PhysicsState) {
+        self.islands.clone_from(&other.islands);
+        self.broad_phase.clone_from(&other.broad_phase);
+        self.narrow_phase.clone_from(&other.narrow_phase);
+        self.bodies.clone_from(&other.bodies);
+        self.colliders.clone_from(&other.colliders);
+        self.impulse_joints.clone_from(&other.impulse_joints);
+        self.multibody_joints.clone_from(&other.multibody_joints);
+        self.soft_bodies.clone_from(&other.soft_bodies);
+        self.ccd_solver.clone_from(&other.ccd_solver);
+    }
+}
+
+/// The weight of a mass that sits at a body-fixed point, applied as a force every physics step.
+///
+/// ManiSkill's ANYmal has gravity on its `base` link only (6.222 kg at that link's COM), while our
+/// composite base body weighs 26.37 kg with another COM (`tasks.md` §7 pitfall 1), so robot bodies get
+/// gravity scale 0 and their weight is applied where ManiSkill applies it. Payloads use the same path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointWeight {
+    /// Body carrying the mass.
+    pub body: RigidBodyHandle,
+    /// Mass whose weight is applied, kg.
+    pub mass: f32,
+    /// Where, in the body's frame (the URDF link frame, not the COM frame).
+    pub local_point: Vector,
+}
+
+/// Physics settings of a world.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldSettings {
+    /// Physics step, s (ManiSkill: 1/100).
+    pub dt: f32,
+    /// rapier solver iterations (substeps of its TGS-soft solver) per physics step. PhysX runs the
+    /// quadruped with 4 position iterations (`tasks.md` §2.1).
+    pub solver_iterations: usize,
+    /// PGS passes inside each solver iteration (rapier default 1).
+    pub internal_pgs_iterations: usize,
+    /// Bias-free stabilisation passes inside each solver iteration (rapier default 1).
+    pub stabilization_iterations: usize,
+    /// Friction of the ground's material (ManiSkill default 0.3).
+    pub ground_friction: f32,
+}
+
+impl Default for WorldSettings {
+    fn default() -> Self {
+        Self {
+            dt: 0.01,
+            solver_iterations: 4,
+            internal_pgs_iterations: 1,
+            stabilization_iterations: 1,
+            ground_friction: 0.3,
+        }
+    }
+}
+
+/// A physics world: its state, its fixed settings and rapier's (stateless between steps) pipeline.
+pub struct World {
+    /// The evolving state.
+    pub state: PhysicsState,
+    /// Solver settings.
+    pub params: IntegrationParameters,
+    /// Weights applied as point forces each step.
+    pub weights: Vec<PointWeight>,
+    /// Materials rapier cannot hold, and the hook that applies them.
+    pub friction: FrictionCombine,
+    pipeline: PhysicsPipeline,
+    ground_body: RigidBodyHandle,
+    ground: ColliderHandle,
+    diverged: bool,
+}
+
+impl World {
+    /// An empty world with an infinite ground plane at z = 0 (ManiSkill's `add_plane_collision`).
+    pub fn new(settings: &WorldSettings) -> Self {
+        let mut state = PhysicsState::new();
+        let params = IntegrationParameters {
+            dt: settings.dt,
+            num_solver_iterations: settings.solver_iterations,
+            num_internal_pgs_iterations: settings.internal_pgs_iterations,
+            num_internal_stabilization_iterations: settings.stabilization_iterations,
+            ..Default::default()
+        };
+        let ground_body = state.bodies.insert(RigidBodyBuilder::fixed());
+        let ground = state.colliders.insert_with_parent(
+            ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
+                .collision_groups(InteractionGroups::new(SCENE_GROUP, Group::ALL, InteractionTestMode::And))
+                .restitution(0.0),
+            ground_body,
+            &mut state.bodies,
+        );
+        let mut world = Self {
+            state,
+            params,
+            weights: Vec::new(),
+            friction: FrictionCombine::default(),
+            pipeline: PhysicsPipeline::new(),
+            ground_body,
+            ground,
+            diverged: false,
+        };
+        world.set_ground_friction(settings.ground_friction);
+        world
+    }
+
+    /// The ground plane's collider.
+    pub fn ground(&self) -> ColliderHandle {
+        self.ground
+    }
+
+    /// The ground plane's (fixed) body.
+    pub fn ground_body(&self) -> RigidBodyHandle {
+        self.ground_body
+    }
+
+    /// Set the ground material's friction coefficient, PhysX-style (may be negative; see
+    /// [`crate::friction`]).
+    pub fn set_ground_friction(&mut self, coefficient: f32) {
+        self.friction.set_material(&mut self.state.colliders, self.ground, coefficient);
+    }
+
+    /// The ground material's friction coefficient as set.
+    pub fn ground_friction(&self) -> f32 {
+        self.friction.material(&self.state.colliders, self.ground)
+    }
+
+    /// The friction coefficient the solver uses between colliders `a` and `b`.
+    pub fn pair_friction(&self, a: ColliderHandle, b: ColliderHandle) -> f32 {
+        self.friction.pair(&self.state.colliders, a, b)
+    }
+
+    /// Advance one physics step (`params.dt`).
+    pub fn step(&mut self) {
+        self.apply_weights();
+        let s = &mut self.state;
+        self.pipeline.step(
+            GRAVITY,
+            &self.params,
+            &mut s.islands,
+            &mut s.broad_phase,
+            &mut s.narrow_phase,
+            &mut s.bodies,
+            &mut s.colliders,
+            &mut s.impulse_joints,
+            &mut s.multibody_joints,
+            &mut s.soft_bodies,
+            &mut s.ccd_solver,
+            &self.friction,
+            &(),
+        );
+        // rapier disables a body whose state became non-finite and reports it here; the world is then
+        // no longer the physics we simulate, so remember it until the next restore.
+        if !self.pipeline.quarantine().is_empty() {
+            self.diverged = true;
+        }
+    }
+
+    fn apply_weights(&mut self) {
+        for w in &self.weights {
+            if let Some(b) = self.state.bodies.get_mut(w.body) {
+                // rapier keeps user forces and torques until reset (two separate resets).
+                b.reset_forces(false);
+                b.reset_torques(false);
+            }
+        }
+        for w in &self.weights {
+            if let Some(b) = self.state.bodies.get_mut(w.body) {
+                let point = b.position() * w.local_point;
+                b.add_force_at_point(GRAVITY * w.mass, point, false);
+            }
+        }
+    }
+
+    /// Whether rapier quarantined a non-finite body since the last [`Self::restore`].
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// A complete copy of the evolving state.
+    pub fn snapshot(&self) -> PhysicsState {
+        self.state.clone()
+    }
+
+    /// Return to a snapshot taken from this world (bit-exact: the same steps then give the same bits).
+    pub fn restore(&mut self, snapshot: &PhysicsState) {
+        self.state.restore_from(snapshot);
+        self.diverged = false;
+    }
+
+    /// Net contact force on a collider during the last step, N: the solver's contact impulses over
+    /// the step divided by the step (PhysX's `get_net_contact_forces`, impulse / dt). Normal impulses
+    /// only; rapier keeps friction impulses in a per-manifold tangent basis.
+    pub fn net_contact_force(&self, collider: ColliderHandle) -> Vector {
+        let mut impulse = Vector::ZERO;
+        for pair in self.state.narrow_phase.contact_pairs_with(collider) {
+            // `total_impulse` is the impulse on collider2 (the normal points from 1 to 2).
+            let on_2 = pair.total_impulse();
+            impulse += if pair.collider1 == collider { -on_2 } else { on_2 };
+        }
+        impulse / self.params.dt
+    }
+
+    /// The friction coefficients of the solver manifolds between `a` and `b` in the last step (what
+    /// the solver actually used; empty if they do not touch).
+    pub fn solver_frictions(&self, a: ColliderHandle, b: ColliderHandle) -> Vec<f32> {
+        self.state
+            .narrow_phase
+            .contact_pair(a, b)
+            .map(|p| {
+                p.solver_manifolds()
+                    .iter()
+                    .filter(|m| !m.data.solver_contacts.is_empty())
+                    .map(|m| m.data.friction)
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
