@@ -9,8 +9,10 @@
 //! order of [`Arch::actor_tensors`] / [`Arch::critic_tensors`]; weights are row-major `[out, in]`, as in
 //! PyTorch, so a tensor's bytes are the same in memory, in a snapshot and in a safetensors checkpoint.
 
+use serde::{Deserialize, Serialize};
+
 /// Which network of the actor-critic pair.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Net {
     /// Gaussian policy: MLP mean plus `actor_logstd`.
     Actor,
@@ -62,7 +64,7 @@ impl TensorSpec {
 }
 
 /// Network sizes; everything else about the architecture is fixed by the spec.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Arch {
     /// Observation length.
     pub obs_dim: usize,

@@ -1,6 +1,24 @@
 //! Networks: flat-parameter MLPs with optional LayerNorm, the Gaussian policy head, sparse init and
 //! safetensors checkpoints. Math only — nothing here knows of IPC or physics.
+//!
+//! * [`arch`]: sizes and the flat parameter layout (PyTorch names and order).
+//! * [`mlp`]: per-layer views, activations, forward pass, reference backward pass.
+//! * [`kernels`]: the vectorised single-sample kernels, one compiled version per [`Isa`].
+//! * [`policy`]: Gaussian head, [`PolicyEval`] for frozen weights, [`sample_gaussian`].
+//! * [`init`]: sparse init (spec §2.2).
+//! * [`checkpoint`]: safetensors load/save.
 
 pub mod arch;
+pub mod checkpoint;
+pub mod init;
+pub mod kernels;
+pub mod mlp;
+pub mod policy;
+pub mod simd;
 
 pub use arch::{Arch, LN_EPS, Net, TensorRole, TensorSpec};
+pub use checkpoint::{Checkpoint, NnError, load_checkpoint, save_checkpoint};
+pub use init::{init_actor, init_critic, sparse_init};
+pub use mlp::{Activations, LayerLayout, Layout};
+pub use policy::{PolicyEval, entropy, log_prob, log_prob_grad, log_std_of, sample_gaussian};
+pub use simd::{FlushDenormals, Isa};

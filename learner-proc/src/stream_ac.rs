@@ -1,0 +1,480 @@
+//! Stream AC(λ): one actor-critic update per transition (spec §1.4), with ObGD, AdaptiveObGD (±CBP,
+//! ±LayerNorm) or the paper's Adam TD(0) variant (spec §3).
+//!
+//! [`StreamLearner::update`] reads top to bottom as the SEED `update_params` does: forward passes,
+//! δ, then the policy and the value step on the same δ. The two networks are independent once δ is
+//! known, so with `threads = 2` the critic's half runs on a second core ([`crate::partner`]).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use common::config::{LearnerConfig, Method};
+use common::nn::{
+    Arch, FlushDenormals, Isa, Layout, Net, init_actor, init_critic, load_checkpoint, log_prob_grad, sample_gaussian,
+    save_checkpoint,
+};
+use common::rng::{Role, StreamRng, rng_for};
+use serde::{Deserialize, Serialize};
+
+use crate::adam_td0::AdamTd0;
+use crate::adaptive_obgd::AdaptiveObGd;
+use crate::cbp::{Cbp, CbpParams, Replacement};
+use crate::network::{NetState, Network, Pending, StateKind};
+use crate::normalize::{ObsNormalizer, RewardScaler};
+use crate::obgd::ObGd;
+use crate::partner::{Partner, join};
+use crate::{LearnerError, NetUpdate, Transition, UpdateInfo};
+
+/// One network's optimizer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Optimizer {
+    /// Spec §1.2.
+    ObGd(ObGd),
+    /// Spec §1.3.
+    AdaptiveObGd(AdaptiveObGd),
+    /// Spec §3.
+    Adam(AdamTd0),
+}
+
+/// `torch.sign`: −1, 0 or 1.
+fn sign(x: f32) -> f32 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Buffers {
+    act_input: Vec<f32>,
+    s: Vec<f32>,
+    s_next: Vec<f32>,
+    g_mean: Vec<f32>,
+    g_log_std: Vec<f32>,
+    actor_replaced: Vec<Replacement>,
+    critic_replaced: Vec<Replacement>,
+}
+
+/// What the policy step needs besides the network.
+struct PolicyStep<'a> {
+    action: &'a [f32],
+    delta: f32,
+    done: bool,
+    entropy_coeff: f32,
+    accumulate_log_std_grad: bool,
+}
+
+/// The streaming learner of one run.
+#[derive(Debug)]
+pub struct StreamLearner {
+    method: Method,
+    arch: Arch,
+    isa: Isa,
+    seed: u64,
+    gamma: f32,
+    entropy_coeff: f32,
+    residual_critic: bool,
+    accumulate_log_std_grad: bool,
+    actor: Network,
+    critic: Network,
+    policy_opt: Optimizer,
+    value_opt: Optimizer,
+    rng: StreamRng,
+    obs_norm: Option<ObsNormalizer>,
+    reward_scale: Option<RewardScaler>,
+    steps: u64,
+    delta_sign: f32,
+    partner: Option<Partner>,
+    buf: Buffers,
+}
+
+impl StreamLearner {
+    /// A learner for `cfg` on networks of `arch`: loads `cfg.pretrained` if set (a checkpoint without a
+    /// critic gets a fresh one), else sparse-initialises both networks from `Role::Init` streams 0
+    /// (actor) and 1 (critic). Runs the best ISA of this CPU.
+    pub fn new(cfg: &LearnerConfig, arch: Arch, seed: u64) -> Result<Self, LearnerError> {
+        Self::with_isa(cfg, arch, seed, Isa::detect())
+    }
+
+    /// As [`Self::new`] on a given (supported) ISA.
+    pub fn with_isa(cfg: &LearnerConfig, arch: Arch, seed: u64, isa: Isa) -> Result<Self, LearnerError> {
+        if arch.hidden != cfg.hidden || arch.hidden_layers != cfg.hidden_layers {
+            return Err(LearnerError::Arch(format!(
+                "architecture has {}×{} hidden units, the config {}×{}",
+                arch.hidden_layers, arch.hidden, cfg.hidden_layers, cfg.hidden
+            )));
+        }
+        if !isa.is_supported() {
+            return Err(LearnerError::Arch(format!("{isa:?} is not supported by this CPU")));
+        }
+        let method = cfg.method;
+        if method == Method::AdaptiveObGdCbp && arch.layer_norm {
+            return Err(LearnerError::Arch(
+                "CBP on LayerNorm networks is not defined (SEED passes no ln_layer)".into(),
+            ));
+        }
+        let (actor_params, critic_params) = match &cfg.pretrained {
+            Some(path) => {
+                let ck = load_checkpoint(path, &arch)?;
+                let critic = ck.critic.unwrap_or_else(|| {
+                    tracing::warn!("{}: no critic in the checkpoint; starting a fresh critic", path.display());
+                    init_critic(&arch, cfg.sparsity, &mut rng_for(seed, Role::Init, 1))
+                });
+                (ck.actor, critic)
+            }
+            None => (
+                init_actor(&arch, cfg.sparsity, cfg.log_std_init, &mut rng_for(seed, Role::Init, 0)),
+                init_critic(&arch, cfg.sparsity, &mut rng_for(seed, Role::Init, 1)),
+            ),
+        };
+        let obgd = |kappa| ObGd { lr: cfg.lr(), gamma: cfg.gamma, lambda: cfg.lambda, kappa };
+        let adaptive = |kappa| AdaptiveObGd { base: obgd(kappa), beta2: cfg.beta2, eps: cfg.eps, counter: 0 };
+        let adam = AdamTd0 {
+            lr: cfg.lr(),
+            beta1: cfg.adam.beta1,
+            beta2: cfg.adam.beta2,
+            eps: cfg.adam.eps,
+            grad_clip: cfg.adam.grad_clip,
+            t: 0,
+        };
+        let (policy_opt, value_opt, kind) = match method {
+            Method::ObGd => {
+                (Optimizer::ObGd(obgd(cfg.kappa_policy)), Optimizer::ObGd(obgd(cfg.kappa_value)), StateKind::ObGd)
+            }
+            Method::AdaptiveObGd | Method::AdaptiveObGdCbp | Method::AdaptiveObGdLn => (
+                Optimizer::AdaptiveObGd(adaptive(cfg.kappa_policy)),
+                Optimizer::AdaptiveObGd(adaptive(cfg.kappa_value)),
+                StateKind::AdaptiveObGd,
+            ),
+            Method::Adam => (Optimizer::Adam(adam), Optimizer::Adam(adam), StateKind::Adam),
+        };
+        let (actor_layout, critic_layout) = (Layout::new(&arch, Net::Actor), Layout::new(&arch, Net::Critic));
+        let cbp = |layout: &Layout, index| {
+            (method == Method::AdaptiveObGdCbp).then(|| {
+                let p = CbpParams {
+                    replacement_rate: cfg.cbp.replacement_rate,
+                    maturity: cfg.cbp.maturity,
+                    decay: cfg.cbp.decay,
+                };
+                Cbp::new(p, layout, rng_for(seed, Role::Cbp, index))
+            })
+        };
+        let actor_cbp = cbp(&actor_layout, 0);
+        let critic_cbp = cbp(&critic_layout, 1);
+        let partner = if cfg.threads >= 2 { Some(Partner::new().map_err(LearnerError::Thread)?) } else { None };
+        let a = arch.act_dim;
+        Ok(Self {
+            method,
+            arch,
+            isa,
+            seed,
+            gamma: cfg.gamma,
+            entropy_coeff: cfg.entropy_coeff(),
+            residual_critic: cfg.adam.residual_critic,
+            accumulate_log_std_grad: cfg.adam.accumulate_logstd_grad,
+            actor: Network::new(actor_layout, isa, actor_params, kind, actor_cbp),
+            critic: Network::new(critic_layout, isa, critic_params, kind, critic_cbp),
+            policy_opt,
+            value_opt,
+            rng: rng_for(seed, Role::Learner, 0),
+            obs_norm: cfg.normalize_obs.then(|| ObsNormalizer::new(arch.obs_dim)),
+            reward_scale: cfg.scale_reward.then(|| RewardScaler::new(cfg.gamma)),
+            steps: 0,
+            delta_sign: 1.0,
+            partner,
+            buf: Buffers {
+                act_input: vec![0.0; arch.obs_dim],
+                s: vec![0.0; arch.obs_dim],
+                s_next: vec![0.0; arch.obs_dim],
+                g_mean: vec![0.0; a],
+                g_log_std: vec![0.0; a],
+                actor_replaced: Vec::new(),
+                critic_replaced: Vec::new(),
+            },
+        })
+    }
+
+    /// Sample `a ~ π(·|obs)` under the current weights with the learner's `Role::Learner` stream
+    /// (through [`sample_gaussian`], as eval does); `out` gets the unclipped action. With two threads
+    /// the critic's forward pass of `obs` is computed alongside, for the coming [`Self::update`].
+    pub fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+        assert!(obs.len() == self.arch.obs_dim && out.len() == self.arch.act_dim, "act: observation/action length");
+        let _ftz = FlushDenormals::new();
+        match &mut self.obs_norm {
+            Some(n) => n.normalize(obs, &mut self.buf.act_input),
+            None => self.buf.act_input.copy_from_slice(obs),
+        }
+        let Self { actor, critic, partner, buf, rng, .. } = self;
+        let speculate = partner.is_some();
+        let input = &buf.act_input[..];
+        join(
+            partner.as_mut(),
+            || {
+                let [slot] = actor.forward([input]);
+                actor.observe_cbp(slot); // CBP's forward hook sees sampling passes (spec §4.1)
+                let (mean, log_std) = actor.head(slot);
+                sample_gaussian(mean, log_std, rng, out);
+            },
+            || {
+                if speculate {
+                    critic.forward([input]);
+                }
+            },
+        );
+    }
+
+    /// One Stream-AC update on transition `t` (spec §1.4; `t.action` is the policy's unclipped,
+    /// unmasked action). Exact in any call order: forward passes cached by [`Self::act`] are reused
+    /// only for the same input under the same weights.
+    pub fn update(&mut self, t: &Transition) -> UpdateInfo {
+        let arch = self.arch;
+        assert!(
+            t.obs.len() == arch.obs_dim && t.next_obs.len() == arch.obs_dim && t.action.len() == arch.act_dim,
+            "update: transition lengths"
+        );
+        let _ftz = FlushDenormals::new();
+        let done = t.terminated || t.truncated;
+        // §2.3, off by default.
+        let reward = match &mut self.reward_scale {
+            Some(r) => r.scale(t.reward, done),
+            None => t.reward,
+        };
+        match &mut self.obs_norm {
+            Some(n) => {
+                n.normalize(t.obs, &mut self.buf.s);
+                n.normalize(t.next_obs, &mut self.buf.s_next);
+            }
+            None => {
+                self.buf.s.copy_from_slice(t.obs);
+                self.buf.s_next.copy_from_slice(t.next_obs);
+            }
+        }
+        let Self { actor, critic, partner, buf, policy_opt, value_opt, .. } = self;
+        let (s, s_next) = (&buf.s[..], &buf.s_next[..]);
+
+        // π(·|s), V(s), V(s') under the current weights.
+        let ([pi], [vs, vs_next]) = join(partner.as_mut(), || actor.forward([s]), || critic.forward([s, s_next]));
+        let (v_s, v_next) = (critic.acts(vs).out[0], critic.acts(vs_next).out[0]);
+
+        // δ = r + γ·V(s')·done_mask − V(s), done = terminated or truncated: no bootstrap at a time limit.
+        let done_mask = if done { 0.0 } else { 1.0 };
+        let delta = (reward + self.gamma * v_next * done_mask) - v_s;
+
+        // Both networks step on the same δ, from gradients taken before either update (policy first
+        // in SEED; the order does not matter as they share nothing).
+        let policy = PolicyStep {
+            action: t.action,
+            delta: self.delta_sign * delta,
+            done,
+            entropy_coeff: self.entropy_coeff,
+            accumulate_log_std_grad: self.accumulate_log_std_grad,
+        };
+        let (gamma, residual) = (self.gamma, self.residual_critic);
+        let (g_mean, g_log_std, actor_replaced) = (&mut buf.g_mean, &mut buf.g_log_std, &mut buf.actor_replaced);
+        let critic_replaced = &mut buf.critic_replaced;
+        let mut policy_half = || policy_step(actor, policy_opt, pi, &policy, g_mean, g_log_std, actor_replaced);
+        let mut value_half =
+            || value_step(critic, value_opt, [vs, vs_next], delta, done, gamma, residual, critic_replaced);
+        let (actor_info, critic_info) = match partner.as_mut() {
+            Some(p) => p.join(policy_half, value_half),
+            // One thread: the critic's backward right after its forward and the actor's right before
+            // the next `act`, so that each network's arrays are touched twice while still in cache.
+            None => {
+                let c = value_half();
+                (policy_half(), c)
+            }
+        };
+        self.steps += 1;
+        UpdateInfo { delta, value: v_s, next_value: v_next, reward, actor: actor_info, critic: critic_info }
+    }
+
+    /// The actor's current weights (the pending step applied first).
+    pub fn actor_params(&mut self) -> &[f32] {
+        let _ftz = FlushDenormals::new();
+        self.actor.flush();
+        &self.actor.state.params
+    }
+
+    /// The critic's current weights (the pending step applied first).
+    pub fn critic_params(&mut self) -> &[f32] {
+        let _ftz = FlushDenormals::new();
+        self.critic.flush();
+        &self.critic.state.params
+    }
+
+    /// The actor's full state (weights, trace, moments, CBP), pending step applied.
+    pub fn actor_state(&mut self) -> &NetState {
+        let _ftz = FlushDenormals::new();
+        self.actor.flush();
+        &self.actor.state
+    }
+
+    /// The critic's full state, pending step applied.
+    pub fn critic_state(&mut self) -> &NetState {
+        let _ftz = FlushDenormals::new();
+        self.critic.flush();
+        &self.critic.state
+    }
+
+    /// The two optimizers (policy, value).
+    pub fn optimizers(&self) -> (&Optimizer, &Optimizer) {
+        (&self.policy_opt, &self.value_opt)
+    }
+
+    /// CBP units replaced by the last update (actor, critic).
+    pub fn last_replacements(&self) -> (&[Replacement], &[Replacement]) {
+        (&self.buf.actor_replaced, &self.buf.critic_replaced)
+    }
+
+    /// Save actor and critic as a safetensors checkpoint (Agent state-dict names) with the method,
+    /// seed and step count as metadata.
+    pub fn save(&mut self, path: &Path) -> Result<(), LearnerError> {
+        let meta = BTreeMap::from([
+            ("streamrl.method".to_string(), self.method.name().to_string()),
+            ("streamrl.seed".to_string(), self.seed.to_string()),
+            ("streamrl.step".to_string(), self.steps.to_string()),
+            ("streamrl.arch_id".to_string(), format!("{:#018x}", self.arch.id())),
+        ]);
+        let _ftz = FlushDenormals::new();
+        self.actor.flush();
+        self.critic.flush();
+        save_checkpoint(path, &self.arch, &self.actor.state.params, Some(&self.critic.state.params), &meta)?;
+        Ok(())
+    }
+
+    /// Architecture.
+    pub fn arch(&self) -> Arch {
+        self.arch
+    }
+
+    /// Method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// The ISA the kernels run.
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Updates done.
+    pub fn step_count(&self) -> u64 {
+        self.steps
+    }
+
+    /// Test hook, a test of the learning tests: from now on the policy steps on `−δ` (its advantage
+    /// estimate flipped; the critic is untouched), which must make learning fail. Never used outside tests.
+    #[doc(hidden)]
+    pub fn negate_delta_for_testing(&mut self) {
+        self.delta_sign = -self.delta_sign;
+    }
+}
+
+/// The policy step (spec §1.4): trace `z_θ ← γλ z_θ + ∇log π(a|s) + c·sign(δ)·∇H` and ObGD /
+/// AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (spec §3).
+fn policy_step(
+    actor: &mut Network,
+    opt: &mut Optimizer,
+    slot: usize,
+    p: &PolicyStep,
+    g_mean: &mut [f32],
+    g_log_std: &mut [f32],
+    replaced: &mut Vec<Replacement>,
+) -> NetUpdate {
+    replaced.clear();
+    // SEED's update_params evaluates π(·|s) once more: CBP's forward hook sees that pass too.
+    actor.observe_cbp(slot);
+    let (mean, log_std) = actor.head(slot);
+    log_prob_grad(mean, log_std, p.action, g_mean, g_log_std);
+    // ∇H is 1 for every log-std and 0 elsewhere (state-independent σ).
+    let entropy = p.entropy_coeff * sign(p.delta);
+    match opt {
+        Optimizer::ObGd(o) => {
+            g_log_std.iter_mut().for_each(|g| *g += entropy);
+            let norm = actor.trace_step(slot, g_mean, Some(g_log_std), o.rule());
+            let step = o.step_size(p.delta, norm);
+            let replacements = actor.cbp_replace(replaced);
+            actor.defer(o.pending(step, p.delta, p.done));
+            NetUpdate { step_size: step, norm, replacements }
+        }
+        Optimizer::AdaptiveObGd(o) => {
+            g_log_std.iter_mut().for_each(|g| *g += entropy);
+            let c = o.begin_step(p.delta);
+            let norm = actor.trace_step(slot, g_mean, Some(g_log_std), AdaptiveObGd::rule(c));
+            let step = o.step_size(p.delta, norm);
+            // CBP between the gradient and the optimizer step (spec §4.1).
+            let replacements = actor.cbp_replace(replaced);
+            actor.defer(o.pending(&c, step, p.done));
+            NetUpdate { step_size: step, norm, replacements }
+        }
+        Optimizer::Adam(o) => {
+            // ∂loss/∂μ = −δ·(a−μ)/σ²;  ∂loss/∂log σ = −δ·((a−μ)²/σ² − 1) − c·sign(δ)
+            g_mean.iter_mut().for_each(|g| *g *= -p.delta);
+            g_log_std.iter_mut().for_each(|g| *g = -p.delta * *g - entropy);
+            let mut norm2 = actor.adam_backward(&[(slot, g_mean)]);
+            let acc = actor.adam_log_std_grad_mut();
+            for (a, g) in acc.iter_mut().zip(g_log_std.iter()) {
+                // As coded: actor_logstd.grad is never zeroed, so it keeps the last (clipped) gradient.
+                *a = if p.accumulate_log_std_grad { *a + g } else { *g };
+            }
+            norm2 += acc.iter().map(|&g| g as f64 * g as f64).sum::<f64>();
+            actor.adam_scale(o.clip_coef(norm2));
+            let c = o.begin_step();
+            actor.defer(Pending::Adam(c));
+            NetUpdate { step_size: c.step_size, norm: norm2.sqrt(), replacements: 0 }
+        }
+    }
+}
+
+/// The value step: trace `z_V ← γλ z_V + ∇V(s)` (semi-gradient, spec §1.4) and ObGD / AdaptiveObGD
+/// on it, or Adam on `½δ²` (spec §3; as coded through `V(s')` too unless `residual` is off).
+#[allow(clippy::too_many_arguments)]
+fn value_step(
+    critic: &mut Network,
+    opt: &mut Optimizer,
+    [s, s_next]: [usize; 2],
+    delta: f32,
+    done: bool,
+    gamma: f32,
+    residual: bool,
+    replaced: &mut Vec<Replacement>,
+) -> NetUpdate {
+    replaced.clear();
+    // SEED evaluates critic(s), then critic(s'): both forward hooks fire.
+    critic.observe_cbp(s);
+    critic.observe_cbp(s_next);
+    match opt {
+        Optimizer::ObGd(o) => {
+            let norm = critic.trace_step(s, &[1.0], None, o.rule());
+            let step = o.step_size(delta, norm);
+            let replacements = critic.cbp_replace(replaced);
+            critic.defer(o.pending(step, delta, done));
+            NetUpdate { step_size: step, norm, replacements }
+        }
+        Optimizer::AdaptiveObGd(o) => {
+            let c = o.begin_step(delta);
+            let norm = critic.trace_step(s, &[1.0], None, AdaptiveObGd::rule(c));
+            let step = o.step_size(delta, norm);
+            let replacements = critic.cbp_replace(replaced);
+            critic.defer(o.pending(&c, step, done));
+            NetUpdate { step_size: step, norm, replacements }
+        }
+        Optimizer::Adam(o) => {
+            // ∂(½δ²)/∂θ = δ·∂δ/∂θ = −δ·∇V(s) [+ δ·γ·mask·∇V(s')]
+            let g_s = [-delta];
+            let g_next = [delta * gamma];
+            let norm2 = if residual && !done {
+                critic.adam_backward(&[(s, &g_s), (s_next, &g_next)])
+            } else {
+                critic.adam_backward(&[(s, &g_s)])
+            };
+            critic.adam_scale(o.clip_coef(norm2));
+            let c = o.begin_step();
+            critic.defer(Pending::Adam(c));
+            NetUpdate { step_size: c.step_size, norm: norm2.sqrt(), replacements: 0 }
+        }
+    }
+}

@@ -1,0 +1,131 @@
+//! Shared pieces of the learner tests: small configurations, an independent f64 reference network,
+//! and random transition streams.
+#![allow(dead_code)]
+
+use common::config::{LearnerConfig, Method};
+use common::nn::{Arch, Net, TensorRole, TensorSpec};
+use common::rng::{Role, StreamRng, rng_for};
+use learner_proc::Transition;
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+/// A config and matching architecture with the given sizes. Sparsity is lowered to 0.5: with the
+/// paper's 0.9, a layer of fan-in ≤ 10 would start all zero (⌈0.9·fan_in⌉ = fan_in).
+pub fn small(method: Method, obs: usize, act: usize, hidden: usize, layers: usize, ln: bool) -> (LearnerConfig, Arch) {
+    let mut cfg = LearnerConfig::new(method);
+    cfg.sparsity = 0.5;
+    cfg.hidden = hidden;
+    cfg.hidden_layers = layers;
+    let arch = Arch { obs_dim: obs, act_dim: act, hidden, hidden_layers: layers, layer_norm: ln };
+    (cfg, arch)
+}
+
+pub fn specs(arch: &Arch, net: Net) -> Vec<TensorSpec> {
+    match net {
+        Net::Actor => arch.actor_tensors(),
+        Net::Critic => arch.critic_tensors(),
+    }
+}
+
+fn range(specs: &[TensorSpec], role: TensorRole) -> Option<core::ops::Range<usize>> {
+    specs.iter().find(|t| t.role == role).map(|t| t.range())
+}
+
+/// Straightforward f64 forward pass of the spec's MLP (exact tanh, exact LayerNorm): head output.
+pub fn ref_forward(arch: &Arch, net: Net, p: &[f64], x: &[f64]) -> Vec<f64> {
+    let s = specs(arch, net);
+    let mut h = x.to_vec();
+    for layer in 0..=arch.hidden_layers {
+        let (fi, fo) = arch.linear_dims(net, layer);
+        let w = range(&s, TensorRole::Weight { layer }).unwrap();
+        let b = range(&s, TensorRole::Bias { layer }).unwrap();
+        let mut a: Vec<f64> =
+            (0..fo).map(|i| (0..fi).map(|j| p[w.start + i * fi + j] * h[j]).sum::<f64>() + p[b.start + i]).collect();
+        if layer == arch.hidden_layers {
+            return a;
+        }
+        if let (Some(g), Some(bb)) =
+            (range(&s, TensorRole::LnWeight { layer }), range(&s, TensorRole::LnBias { layer }))
+        {
+            let mean = a.iter().sum::<f64>() / fo as f64;
+            let var = a.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / fo as f64;
+            for i in 0..fo {
+                a[i] = (a[i] - mean) / (var + 1e-5).sqrt() * p[g.start + i] + p[bb.start + i];
+            }
+        }
+        h = a.iter().map(|v| v.tanh()).collect();
+    }
+    unreachable!()
+}
+
+/// log π(a|s) in f64 from a flat f64 actor vector.
+pub fn ref_log_prob(arch: &Arch, p: &[f64], s: &[f64], a: &[f64]) -> f64 {
+    let mu = ref_forward(arch, Net::Actor, p, s);
+    let ls = &p[p.len() - arch.act_dim..];
+    (0..arch.act_dim)
+        .map(|i| -0.5 * (a[i] - mu[i]).powi(2) * (-2.0 * ls[i]).exp() - ls[i] - 0.5 * (2.0 * std::f64::consts::PI).ln())
+        .sum()
+}
+
+/// Entropy of the policy in f64.
+pub fn ref_entropy(arch: &Arch, p: &[f64]) -> f64 {
+    p[p.len() - arch.act_dim..].iter().map(|ls| 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln() + ls).sum()
+}
+
+pub fn to64(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| x as f64).collect()
+}
+
+/// Central finite difference of `f` along parameter `i`.
+pub fn fd(p: &[f64], i: usize, h: f64, f: impl Fn(&[f64]) -> f64) -> f64 {
+    let (mut a, mut b) = (p.to_vec(), p.to_vec());
+    a[i] += h;
+    b[i] -= h;
+    (f(&a) - f(&b)) / (2.0 * h)
+}
+
+/// A few indices of every tensor (first, last, and some in between).
+pub fn sample_indices(specs: &[TensorSpec], per_tensor: usize, rng: &mut StreamRng) -> Vec<(String, usize)> {
+    let mut out = Vec::new();
+    for t in specs {
+        let r = t.range();
+        out.push((t.name.clone(), r.start));
+        out.push((t.name.clone(), r.end - 1));
+        for _ in 0..per_tensor {
+            out.push((t.name.clone(), rng.random_range(r.clone())));
+        }
+    }
+    out
+}
+
+/// A random stream of transitions: Gaussian observations, given actions, episode ends every `len`.
+pub struct RandomStream {
+    pub obs: Vec<Vec<f32>>,
+    pub actions: Vec<Vec<f32>>,
+    pub rewards: Vec<f32>,
+    pub len: usize,
+}
+
+impl RandomStream {
+    pub fn new(arch: &Arch, steps: usize, len: usize, reward_scale: f32, seed: u64) -> Self {
+        let mut rng = rng_for(seed, Role::Sim, 0);
+        let mut g =
+            |n: usize, s: f32| -> Vec<f32> { (0..n).map(|_| s * rng.sample::<f32, _>(StandardNormal)).collect() };
+        let obs = (0..=steps).map(|_| g(arch.obs_dim, 1.0)).collect();
+        let actions = (0..steps).map(|_| g(arch.act_dim, 0.7)).collect();
+        let rewards = g(steps, reward_scale);
+        Self { obs, actions, rewards, len }
+    }
+
+    pub fn transition(&self, t: usize) -> Transition<'_> {
+        let end = (t + 1).is_multiple_of(self.len);
+        Transition {
+            obs: &self.obs[t],
+            action: &self.actions[t],
+            reward: self.rewards[t],
+            next_obs: &self.obs[t + 1],
+            terminated: end && (t / self.len).is_multiple_of(2),
+            truncated: end && (t / self.len) % 2 == 1,
+        }
+    }
+}
