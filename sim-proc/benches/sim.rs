@@ -1,19 +1,28 @@
-//! Control steps per second of one `quadruped-reach` world on one core under the hold policy, next to
-//! MuJoCo simulating the same URDF (`bench/mujoco_quadruped.py`) in the same command.
+//! Control steps per second of one world on one core: `quadruped-reach` under the hold policy, next to
+//! MuJoCo simulating the same URDF (`bench/mujoco_quadruped.py`) in the same command, and the
+//! manipulation tasks `push-cube` and `transport-box` under the hold policy and under uniformly random
+//! actions (what an untrained PPO policy sends; contacts with the cube or box happen), each as the task
+//! is built (multibody joints) and, for the joint-model comparison, with impulse joints at rapier's
+//! default solver settings (which do not hold these arms together; see the tasks' `JOINT_MODEL`).
 //!
-//! `cargo bench -p sim-proc` runs criterion on both joint models, then the MuJoCo script (if `python3`
+//! `cargo bench -p sim-proc` runs criterion on every configuration, then the MuJoCo script (if `python3`
 //! with `mujoco` is available; set `MUJOCO_PYTHON` to pick another interpreter), and prints a table:
 //! µs per control step (median over criterion's samples), control steps/s, and the rapier/MuJoCo cost
-//! ratio. Targets (issue 3): ≥ 4,000 control steps/s per core, and within 3× of MuJoCo.
+//! ratio for the quadruped. Targets (issue 3): ≥ 4,000 control steps/s per core for the quadruped, and
+//! within 3× of MuJoCo.
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, rng_for};
+use common::rng::{Role, StreamRng, rng_for};
 use criterion::Criterion;
+use rand::RngExt;
 use sim_proc::Env;
 use sim_proc::robot::JointModel;
+use sim_proc::tasks::{PushCube, Task, TransportBox, push_cube, transport_box};
+use sim_proc::world::WorldSettings;
+use std::path::Path;
 
 /// Per-sample µs per control step, as criterion measured them, by benchmark.
 static SAMPLES: Mutex<Vec<(&'static str, f64)>> = Mutex::new(Vec::new());
@@ -48,6 +57,95 @@ fn bench_model(c: &mut Criterion, name: &'static str, model: JointModel) {
     });
 }
 
+/// What the manipulation benchmarks send.
+#[derive(Clone, Copy)]
+enum Policy {
+    /// Drive back to the reset keyframe ([`Env::hold_action`]).
+    Hold,
+    /// Uniform in [−1, 1] per action entry.
+    Random,
+}
+
+/// How a manipulation world is built.
+#[derive(Clone, Copy)]
+enum Build {
+    /// As the task is ([`Env::new`]: multibody joints, the task's solver settings).
+    Task,
+    /// Impulse joints at rapier's default solver settings (4 substeps × 1 PGS pass), the joint-model
+    /// alternative at its own best speed/accuracy point.
+    Impulse,
+}
+
+fn manipulation_env(task: TaskName, build: Build) -> Env {
+    let config = TaskConfig { name: task, max_episode_steps: None };
+    let scenario = ScenarioConfig::default();
+    let settings = WorldSettings::default();
+    let steps = config.max_episode_steps();
+    let built = match (build, task) {
+        (Build::Task, _) => return Env::new(&config, &scenario).expect("world"),
+        (Build::Impulse, TaskName::PushCube) => Task::PushCube(Box::new(
+            PushCube::with_settings(
+                push_cube::URDF,
+                Path::new(push_cube::URDF_PATH),
+                JointModel::Impulse,
+                &settings,
+                steps,
+            )
+            .expect("world"),
+        )),
+        (Build::Impulse, _) => Task::TransportBox(Box::new(
+            TransportBox::with_settings(
+                transport_box::URDF,
+                Path::new(transport_box::URDF_PATH),
+                JointModel::Impulse,
+                &settings,
+                steps,
+            )
+            .expect("world"),
+        )),
+    };
+    Env::from_task(built, task, &scenario).expect("world")
+}
+
+/// Control steps of a manipulation task under `policy`, resetting at episode ends (its registered
+/// length) as training does.
+fn bench_task(c: &mut Criterion, name: &'static str, task: TaskName, build: Build, policy: Policy) {
+    let mut env = manipulation_env(task, build);
+    let mut rng = rng_for(0, Role::Sim, 0);
+    let mut actions: StreamRng = rng_for(0, Role::Learner, 0);
+    let mut a = vec![0.0f32; env.act_dim()];
+    env.reset(&mut rng);
+    c.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let t0 = Instant::now();
+            for _ in 0..iters {
+                match policy {
+                    Policy::Hold => a.copy_from_slice(&env.hold_action()),
+                    Policy::Random => a.iter_mut().for_each(|x| *x = actions.random::<f32>() * 2.0 - 1.0),
+                }
+                let o = env.step(&a);
+                if o.terminated || o.truncated {
+                    env.reset(&mut rng);
+                }
+            }
+            let dt = t0.elapsed();
+            SAMPLES.lock().unwrap().push((name, dt.as_secs_f64() * 1e6 / iters as f64));
+            dt
+        })
+    });
+}
+
+const MANIPULATION: [(&str, TaskName, Build, Policy); 8] = [
+    ("push_cube/hold/multibody", TaskName::PushCube, Build::Task, Policy::Hold),
+    ("push_cube/hold/impulse-4it", TaskName::PushCube, Build::Impulse, Policy::Hold),
+    ("push_cube/random/multibody", TaskName::PushCube, Build::Task, Policy::Random),
+    ("push_cube/random/impulse-4it", TaskName::PushCube, Build::Impulse, Policy::Random),
+    ("transport_box/hold/multibody", TaskName::TransportBox, Build::Task, Policy::Hold),
+    ("transport_box/hold/impulse-4it", TaskName::TransportBox, Build::Impulse, Policy::Hold),
+    ("transport_box/random/multibody", TaskName::TransportBox, Build::Task, Policy::Random),
+    ("transport_box/random/impulse-4it", TaskName::TransportBox, Build::Impulse, Policy::Random),
+];
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
@@ -76,6 +174,9 @@ fn main() {
         .measurement_time(Duration::from_secs(6));
     bench_model(&mut c, "quadruped_reach/hold/impulse", JointModel::Impulse);
     bench_model(&mut c, "quadruped_reach/hold/multibody", JointModel::Multibody);
+    for (name, task, build, policy) in MANIPULATION {
+        bench_task(&mut c, name, task, build, policy);
+    }
     c.final_summary();
 
     let samples = std::mem::take(&mut *SAMPLES.lock().unwrap());
@@ -124,5 +225,14 @@ fn main() {
     if impulse.is_finite() {
         let target = if 1e6 / impulse >= 4000.0 { "meets" } else { "MISSES" };
         println!("target ≥ 4,000 control steps/s per core: impulse joints {target} it");
+    }
+
+    println!("\nmanipulation tasks, one world, one core (median of criterion samples; multibody is the tasks' model)");
+    println!("{:<34} {:>14} {:>16}", "task/policy/joints", "µs/ctrl step", "ctrl steps/s");
+    for (name, ..) in MANIPULATION {
+        let t = us(name);
+        if t.is_finite() {
+            println!("{name:<34} {t:>14.1} {:>16.0}", 1e6 / t);
+        }
     }
 }

@@ -8,8 +8,8 @@ use common::wire::Phase;
 use crate::error::SimError;
 use crate::robot::JointModel;
 use crate::scenario::{Effects, Scenario};
-use crate::tasks::Task;
 use crate::tasks::quadruped_reach::{self, QuadrupedReach, ResetOptions};
+use crate::tasks::{PushCube, Task, TransportBox, push_cube, transport_box};
 
 /// The result of one control step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -45,36 +45,64 @@ pub struct Env {
 }
 
 impl Env {
-    /// Build the task's world with the scenario's schedule, at stream step 0.
+    /// Build the task's world with the scenario's schedule, at stream step 0, with the task's own joint
+    /// model ([`Env::default_joint_model`]).
     pub fn new(task: &TaskConfig, scenario: &ScenarioConfig) -> Result<Env, SimError> {
-        Self::with_joint_model(task, scenario, JointModel::Impulse)
+        Self::with_joint_model(task, scenario, Self::default_joint_model(task.name))
     }
 
-    /// [`Env::new`] with another joint model (the quadruped defaults to impulse joints; multibody is
-    /// kept for comparison and for fixed-base arms).
+    /// The joint model each task uses by default, chosen by measurement: impulse joints for the
+    /// free-floating quadruped, multibody joints for the fixed-base arms ([`push_cube::JOINT_MODEL`],
+    /// [`transport_box::JOINT_MODEL`]).
+    pub fn default_joint_model(task: TaskName) -> JointModel {
+        match task {
+            TaskName::QuadrupedReach => JointModel::Impulse,
+            TaskName::PushCube => push_cube::JOINT_MODEL,
+            TaskName::TransportBox => transport_box::JOINT_MODEL,
+        }
+    }
+
+    /// [`Env::new`] with another joint model (kept for comparison).
     pub fn with_joint_model(
         task: &TaskConfig,
         scenario: &ScenarioConfig,
         joint_model: JointModel,
     ) -> Result<Env, SimError> {
+        let steps = task.max_episode_steps();
         let t = match task.name {
             TaskName::QuadrupedReach => Task::QuadrupedReach(Box::new(QuadrupedReach::with_robot(
                 quadruped_reach::URDF,
                 std::path::Path::new(quadruped_reach::URDF_PATH),
                 joint_model,
-                task.max_episode_steps(),
+                steps,
             )?)),
-            other => return Err(SimError::UnsupportedTask { task: other }),
+            TaskName::PushCube => Task::PushCube(Box::new(PushCube::with_robot(
+                push_cube::URDF,
+                std::path::Path::new(push_cube::URDF_PATH),
+                joint_model,
+                steps,
+            )?)),
+            TaskName::TransportBox => Task::TransportBox(Box::new(TransportBox::with_robot(
+                transport_box::URDF,
+                std::path::Path::new(transport_box::URDF_PATH),
+                joint_model,
+                steps,
+            )?)),
         };
         Self::from_task(t, task.name, scenario)
     }
 
-    /// Wrap an already built task (e.g. on a custom URDF) with a scenario.
+    /// Wrap an already built task (e.g. on a custom URDF) with a scenario. Perturbations the task has no
+    /// counterpart for are refused: ground friction and payloads on the arms, goal offsets on
+    /// transport-box (which has no goal).
     pub fn from_task(task: Task, name: TaskName, scenario: &ScenarioConfig) -> Result<Env, SimError> {
         let act_dim = match &task {
             Task::QuadrupedReach(_) => quadruped_reach::ACT_DIM,
+            Task::PushCube(_) => push_cube::ACT_DIM,
+            Task::TransportBox(_) => transport_box::ACT_DIM,
         };
         let scenario = Scenario::new(scenario, name, act_dim)?;
+        scenario.check_supported(&task)?;
         let mut env = Env {
             task,
             active: Vec::new(),
@@ -91,6 +119,8 @@ impl Env {
     pub fn obs_dim(&self) -> usize {
         match &self.task {
             Task::QuadrupedReach(_) => quadruped_reach::OBS_DIM,
+            Task::PushCube(_) => push_cube::OBS_DIM,
+            Task::TransportBox(_) => transport_box::OBS_DIM,
         }
     }
 
@@ -111,6 +141,8 @@ impl Env {
             self.effects = self.scenario.effects_at(t);
             match &mut self.task {
                 Task::QuadrupedReach(q) => q.set_effects(&self.effects),
+                Task::PushCube(p) => p.set_effects(&self.effects),
+                Task::TransportBox(b) => b.set_effects(&self.effects),
             }
         }
     }
@@ -135,15 +167,29 @@ impl Env {
         &self.scenario
     }
 
-    /// New episode, in place (no rebuild); random draws (the goal) come from `rng`.
+    /// New episode, in place (no rebuild); random draws (goal, qpos noise, object pose) come from `rng`.
     pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
-        self.reset_with(rng, &ResetOptions::default())
+        match &mut self.task {
+            Task::QuadrupedReach(q) => q.reset(rng),
+            Task::PushCube(p) => p.reset(rng),
+            Task::TransportBox(b) => b.reset(rng),
+        }
     }
 
-    /// [`Env::reset`] with overrides (e.g. tip the robot over, or put the goal next to it).
+    /// [`Env::reset`] with the quadruped's overrides (e.g. tip the robot over, or put the goal next to
+    /// it). The manipulation tasks take their own options through [`Env::push_cube_mut`] and
+    /// [`Env::transport_box_mut`]; handing them quadruped options is a programming error.
+    ///
+    /// # Panics
+    /// If the task is not `quadruped-reach` and `options` are not the defaults.
     pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
+        if !matches!(self.task, Task::QuadrupedReach(_)) {
+            assert_eq!(*options, ResetOptions::default(), "quadruped ResetOptions given to another task");
+        }
         match &mut self.task {
             Task::QuadrupedReach(q) => q.reset_with(rng, options),
+            Task::PushCube(p) => p.reset(rng),
+            Task::TransportBox(b) => b.reset(rng),
         }
     }
 
@@ -152,22 +198,29 @@ impl Env {
     pub fn step(&mut self, intended_action: &[f32]) -> StepOutcome {
         assert_eq!(intended_action.len(), self.applied.len(), "action length must be act_dim()");
         self.effects.apply_to_action(intended_action, &mut self.applied);
-        let r = match &mut self.task {
-            Task::QuadrupedReach(q) => q.step(&self.applied),
+        let (reward, terminated, truncated, success, fail) = match &mut self.task {
+            Task::QuadrupedReach(q) => {
+                let r = q.step(&self.applied);
+                (r.reward, r.terminated, r.truncated, r.success, r.fail)
+            }
+            Task::PushCube(p) => {
+                let r = p.step(&self.applied);
+                (r.reward, r.terminated, r.truncated, r.success, r.fail)
+            }
+            Task::TransportBox(b) => {
+                let r = b.step(&self.applied);
+                (r.reward, r.terminated, r.truncated, r.success, r.fail)
+            }
         };
-        StepOutcome {
-            reward: r.reward,
-            terminated: r.terminated,
-            truncated: r.truncated,
-            success: r.success,
-            fail: r.fail,
-        }
+        StepOutcome { reward, terminated, truncated, success, fail }
     }
 
     /// The current observation.
     pub fn obs(&self) -> &[f32] {
         match &self.task {
             Task::QuadrupedReach(q) => q.obs(),
+            Task::PushCube(p) => p.obs(),
+            Task::TransportBox(b) => b.obs(),
         }
     }
 
@@ -176,10 +229,13 @@ impl Env {
         &self.applied
     }
 
-    /// An action that holds the robot in its rest pose (the quadruped: drive back to standing).
+    /// An action that holds the robot in its rest pose (the quadruped: drive back to standing; the
+    /// arms: drive back to the reset keyframe, the Panda's gripper open).
     pub fn hold_action(&self) -> Vec<f32> {
         match &self.task {
             Task::QuadrupedReach(q) => q.hold_action().to_vec(),
+            Task::PushCube(p) => p.hold_action().to_vec(),
+            Task::TransportBox(b) => b.hold_action().to_vec(),
         }
     }
 
@@ -187,13 +243,18 @@ impl Env {
     pub fn base_position(&self) -> [f32; 3] {
         match &self.task {
             Task::QuadrupedReach(q) => q.base_position(),
+            Task::PushCube(p) => p.base_position(),
+            Task::TransportBox(b) => b.base_position(),
         }
     }
 
-    /// Actuated joint positions in action order, rad.
+    /// Driven joint positions in qpos order, rad (m for the Panda's fingers). This is the action order,
+    /// except on push-cube, whose 9 qpos entries take 8 actions (both fingers follow action 7).
     pub fn joint_positions(&self) -> Vec<f32> {
         match &self.task {
             Task::QuadrupedReach(q) => q.joint_positions().to_vec(),
+            Task::PushCube(p) => p.joint_positions().to_vec(),
+            Task::TransportBox(b) => b.joint_positions().to_vec(),
         }
     }
 
@@ -206,6 +267,39 @@ impl Env {
     pub fn quadruped(&self) -> Option<&QuadrupedReach> {
         match &self.task {
             Task::QuadrupedReach(q) => Some(q),
+            _ => None,
+        }
+    }
+
+    /// The push-cube task, if that is the task.
+    pub fn push_cube(&self) -> Option<&PushCube> {
+        match &self.task {
+            Task::PushCube(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The push-cube task, mutable (e.g. for [`PushCube::reset_with`]), if that is the task.
+    pub fn push_cube_mut(&mut self) -> Option<&mut PushCube> {
+        match &mut self.task {
+            Task::PushCube(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The transport-box task, if that is the task.
+    pub fn transport_box(&self) -> Option<&TransportBox> {
+        match &self.task {
+            Task::TransportBox(b) => Some(b),
+            _ => None,
+        }
+    }
+
+    /// The transport-box task, mutable (e.g. for [`TransportBox::reset_with`]), if that is the task.
+    pub fn transport_box_mut(&mut self) -> Option<&mut TransportBox> {
+        match &mut self.task {
+            Task::TransportBox(b) => Some(b),
+            _ => None,
         }
     }
 }

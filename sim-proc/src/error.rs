@@ -3,8 +3,6 @@
 
 use std::path::PathBuf;
 
-use common::config::TaskName;
-
 /// Something the simulation cannot be built from.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -34,12 +32,6 @@ pub enum SimError {
         element: String,
         /// What was expected.
         message: String,
-    },
-    /// The task has no simulation yet.
-    #[error("task {task:?} is not simulated by sim-proc yet; available: quadruped-reach")]
-    UnsupportedTask {
-        /// The task asked for.
-        task: TaskName,
     },
     /// A perturbation does not fit the task (e.g. an action index out of range).
     #[error("scenario.perturbations[{index}]: {message}")]

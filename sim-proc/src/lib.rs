@@ -5,7 +5,8 @@
 //!   struct ([`world::PhysicsState`]) so resets and checkpoints are bit-exact.
 //! * [`robot`]: URDF loading (rapier3d-urdf), joint-space state, placement, PD drives.
 //! * [`friction`]: PhysX's friction averaging, never negative at the solver.
-//! * [`tasks`]: `quadruped-reach` (AnymalC-Reach-v1).
+//! * [`tasks`]: `quadruped-reach` (AnymalC-Reach-v1), `push-cube` (PushCube-v1, Panda) and
+//!   `transport-box` (UnitreeG1TransportBox-v1, G1 upper body).
 //! * [`scenario`]: perturbation schedules (broken leg, slippery floor, goal shift, …).
 //! * [`Env`]: what sim-proc and eval-proc drive: one world + task + scenario state.
 //! * [`stream`]: the training world's side of the lockstep stream (written by the lead).

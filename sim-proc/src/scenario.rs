@@ -8,6 +8,7 @@ use common::config::{PAPER_WARM_START, Perturbation, ScenarioConfig, TaskName, p
 use common::wire::Phase;
 
 use crate::error::SimError;
+use crate::tasks::Task;
 
 /// A run's perturbations, checked against the task's action size.
 #[derive(Clone, Debug, PartialEq)]
@@ -98,6 +99,40 @@ impl Scenario {
             }
         }
         Ok(Self { perturbations, act_dim })
+    }
+
+    /// Refuse perturbations `task` has no counterpart for, naming the first: the fixed-base arms have no
+    /// floor under their feet to make slippery and no base to load (ground friction, payload), and
+    /// transport-box has no goal to move (goal offset). Action masks, action scales and motor strength
+    /// apply to every task.
+    pub fn check_supported(&self, task: &Task) -> Result<(), SimError> {
+        for (index, p) in self.perturbations.iter().enumerate() {
+            let unsupported = match (task, p) {
+                (Task::QuadrupedReach(_), _) => None,
+                (Task::PushCube(_) | Task::TransportBox(_), Perturbation::GroundFriction { .. }) => {
+                    Some("ground-friction")
+                }
+                (Task::PushCube(_) | Task::TransportBox(_), Perturbation::PayloadMass { .. }) => Some("payload-mass"),
+                (Task::TransportBox(_), Perturbation::GoalOffset { .. }) => Some("goal-offset"),
+                _ => None,
+            };
+            if let Some(kind) = unsupported {
+                let name = match task {
+                    Task::QuadrupedReach(_) => "quadruped-reach",
+                    Task::PushCube(_) => "push-cube",
+                    Task::TransportBox(_) => "transport-box",
+                };
+                return Err(SimError::Scenario {
+                    index,
+                    message: format!(
+                        "kind \"{kind}\" is not supported by task {name} (supported: action-mask, action-scale, \
+                         motor-strength{})",
+                        if matches!(task, Task::PushCube(_)) { ", goal-offset" } else { "" }
+                    ),
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The perturbations, presets expanded.

@@ -12,8 +12,9 @@ use crate::friction::FrictionCombine;
 /// Standard gravity, pointing down the world z axis (URDF and ManiSkill are z-up; rapier's default is −y).
 pub const GRAVITY: Vector = Vector::new(0.0, 0.0, -9.81);
 
-/// Collision group of robot colliders. Robots collide with the environment only: ManiSkill loads the
-/// robots of these tasks with self-collisions disabled (`tasks.md` §2.2).
+/// Collision group of robot colliders. By default robots collide with the environment only, as ManiSkill
+/// loads ANYmal (`tasks.md` §2.2); [`crate::robot::Robot::enable_self_collisions`] gives the arms'
+/// links bits of their own above [`SCENE_GROUP`] for their self-collision filters (§3.2, §4.2).
 pub const ROBOT_GROUP: Group = Group::GROUP_1;
 /// Collision group of the ground and other scene objects.
 pub const SCENE_GROUP: Group = Group::GROUP_2;
@@ -68,6 +69,12 @@ impl PhysicsState {
         self.soft_bodies.clone_from(&other.soft_bodies);
         self.ccd_solver.clone_from(&other.ccd_solver);
     }
+}
+
+/// A collider of the scene (ground, tables, objects): in [`SCENE_GROUP`], colliding with everything,
+/// restitution 0 (ManiSkill's default material, `tasks.md` §1).
+fn scene_collider(builder: ColliderBuilder) -> ColliderBuilder {
+    builder.collision_groups(InteractionGroups::new(SCENE_GROUP, Group::ALL, InteractionTestMode::And)).restitution(0.0)
 }
 
 /// The weight of a mass that sits at a body-fixed point, applied as a force every physics step.
@@ -172,6 +179,54 @@ impl World {
         self.ground_body
     }
 
+    /// Move the ground plane to height `z` (ManiSkill's `build_ground(altitude=…)`; PushCube's floor is
+    /// at −0.9196 below the table top, `tasks.md` §3.5). Call before taking the snapshot resets restore.
+    pub fn set_ground_altitude(&mut self, z: f32) {
+        // rapier moves the plane with its (fixed) body at the next step.
+        self.state.bodies[self.ground_body].set_position(Pose::from_translation(Vector::new(0.0, 0.0, z)), false);
+    }
+
+    /// Add a fixed box (a table) with half extents `half` at `pose`, in the scene group, restitution 0,
+    /// with a PhysX-style material `friction`. Returns its collider.
+    pub fn add_fixed_box(&mut self, half: Vector, pose: Pose, friction: f32) -> ColliderHandle {
+        let body = self.state.bodies.insert(RigidBodyBuilder::fixed().pose(pose));
+        let collider = self.state.colliders.insert_with_parent(
+            scene_collider(ColliderBuilder::cuboid(half.x, half.y, half.z)),
+            body,
+            &mut self.state.bodies,
+        );
+        self.friction.set_material(&mut self.state.colliders, collider, friction);
+        collider
+    }
+
+    /// Add a dynamic box (a cube or carton) with half extents `half`, mass from `density` (kg/m³; PhysX
+    /// actors default to 1000, `tasks.md` §1), at `pose`, with normal gravity, never sleeping, in the
+    /// scene group, restitution 0 and a PhysX-style material `friction`. Returns its body and collider.
+    pub fn add_dynamic_box(
+        &mut self,
+        half: Vector,
+        density: f32,
+        pose: Pose,
+        friction: f32,
+    ) -> (RigidBodyHandle, ColliderHandle) {
+        let body = self.state.bodies.insert(RigidBodyBuilder::dynamic().pose(pose).can_sleep(false));
+        let collider = self.state.colliders.insert_with_parent(
+            scene_collider(ColliderBuilder::cuboid(half.x, half.y, half.z)).density(density),
+            body,
+            &mut self.state.bodies,
+        );
+        self.friction.set_material(&mut self.state.colliders, collider, friction);
+        (body, collider)
+    }
+
+    /// Put a free body at `pose` at rest (zero linear and angular velocity), e.g. an object at a reset.
+    pub fn place_body_at_rest(&mut self, body: RigidBodyHandle, pose: Pose) {
+        let b = &mut self.state.bodies[body];
+        b.set_position(pose, false);
+        b.set_linvel(Vector::ZERO, false);
+        b.set_angvel(Vector::ZERO, false);
+    }
+
     /// Set the ground material's friction coefficient, PhysX-style (may be negative; see
     /// [`crate::friction`]).
     pub fn set_ground_friction(&mut self, coefficient: f32) {
@@ -257,6 +312,14 @@ impl World {
             impulse += if pair.collider1 == collider { -on_2 } else { on_2 };
         }
         impulse / self.params.dt
+    }
+
+    /// Contact force on collider `on` from collider `from` during the last step, N (impulse / dt, normal
+    /// impulses only, as PhysX's pairwise contact points report them; zero if they do not touch).
+    pub fn pair_contact_force(&self, on: ColliderHandle, from: ColliderHandle) -> Vector {
+        let Some(pair) = self.state.narrow_phase.contact_pair(on, from) else { return Vector::ZERO };
+        let on_2 = pair.total_impulse();
+        (if pair.collider1 == on { -on_2 } else { on_2 }) / self.params.dt
     }
 
     /// The friction coefficients of the solver manifolds between `a` and `b` in the last step (what

@@ -298,7 +298,8 @@ fn wild_actions_never_emit_nan() {
     assert!(episodes >= 15, "3000 steps are at least 15 episodes, got {episodes}");
 }
 
-/// A malformed URDF names the file and the element; a missing joint is named too.
+/// A malformed URDF names the file and the element; a missing joint and an unsupported joint type are
+/// named too.
 #[test]
 fn robot_errors_name_file_and_element() {
     let bad = r#"<robot name="x"><link name="base"><inertial><mass value="heavy"/></inertial></link></robot>"#;
@@ -316,8 +317,10 @@ fn robot_errors_name_file_and_element() {
     let msg = e.to_string();
     assert!(msg.contains("renamed.urdf") && msg.contains("joint \"LF_HAA\""), "{msg}");
 
-    let e = Env::new(&TaskConfig { name: TaskName::PushCube, max_episode_steps: None }, &ScenarioConfig::default())
+    let urdf = sim_proc::tasks::quadruped_reach::URDF.replacen("type=\"revolute\"", "type=\"floating\"", 1);
+    let e = QuadrupedReach::with_robot(&urdf, std::path::Path::new("floating.urdf"), JointModel::Impulse, 200)
         .err()
-        .expect("push-cube is not simulated yet");
-    assert!(e.to_string().contains("PushCube"), "{e}");
+        .expect("unsupported joint type");
+    let msg = e.to_string();
+    assert!(msg.contains("floating.urdf") && msg.contains("joint \"LF_HAA\"") && msg.contains("Floating"), "{msg}");
 }

@@ -1,5 +1,5 @@
 //! PD position drives, as PhysX articulation drives in `force` mode (`tasks.md` §1):
-//! τ = K·(q_target − q) − D·q̇, clamped to ±force_limit.
+//! τ = K·(q_target − q) − D·q̇, clamped to ±force_limit (a force along the axis for prismatic joints).
 //!
 //! rapier's joint motor solves the same spring–damper implicitly inside its constraint solver. Its
 //! default [`MotorModel::AccelerationBased`] scales the gains by each joint's effective mass, which
@@ -36,19 +36,21 @@ impl PdGains {
 impl Robot {
     pub(super) fn init_drives(&self, world: &mut World) {
         for j in self.actuated() {
+            let axis = j.kind.axis();
             with_joint_data(world, j.handle, |d| {
-                d.set_motor_model(JointAxis::AngX, MotorModel::ForceBased);
+                d.set_motor_model(axis, MotorModel::ForceBased);
             });
         }
     }
 
     /// Drive each actuated joint toward `targets[i]` with `gains[i]` (action order). Targets are held
-    /// until the next call.
+    /// until the next call. Prismatic joints take metres, N/m, N·s/m and N.
     pub fn set_drive_targets(&self, world: &mut World, targets: &[f32], gains: &[PdGains]) {
         for ((j, &t), g) in self.actuated().zip(targets).zip(gains) {
+            let axis = j.kind.axis();
             with_joint_data(world, j.handle, |d| {
-                d.set_motor_position(JointAxis::AngX, t, g.stiffness, g.damping);
-                d.set_motor_max_force(JointAxis::AngX, g.force_limit);
+                d.set_motor_position(axis, t, g.stiffness, g.damping);
+                d.set_motor_max_force(axis, g.force_limit);
             });
         }
     }

@@ -11,7 +11,8 @@ use std::path::PathBuf;
 
 use rapier3d::prelude::*;
 
-use crate::world::World;
+use crate::error::SimError;
+use crate::world::{ROBOT_GROUP, SCENE_GROUP, World};
 
 /// How joints are simulated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -40,8 +41,30 @@ pub struct Link {
 pub enum JointKind {
     /// One rotational degree of freedom about the joint frame's x axis.
     Revolute,
+    /// One translational degree of freedom along the joint frame's x axis (the Panda's fingers).
+    Prismatic,
     /// Welded.
     Fixed,
+}
+
+impl JointKind {
+    /// The rapier joint axis of the free degree of freedom (its motor and limit live there).
+    pub fn axis(self) -> JointAxis {
+        match self {
+            JointKind::Prismatic => JointAxis::LinX,
+            JointKind::Revolute | JointKind::Fixed => JointAxis::AngX,
+        }
+    }
+
+    /// The joint's own motion for coordinate `q` (rad or m), as a pose of the child's joint frame in the
+    /// parent's joint frame.
+    pub fn motion(self, q: f32) -> Pose {
+        match self {
+            JointKind::Revolute => Pose::from_rotation(Rotation::from_axis_angle(Vector::X, q)),
+            JointKind::Prismatic => Pose::from_translation(Vector::X * q),
+            JointKind::Fixed => Pose::IDENTITY,
+        }
+    }
 }
 
 /// A joint handle in whichever joint set the robot uses.
@@ -68,7 +91,7 @@ pub struct Joint {
     pub frame1: Pose,
     /// Joint frame in the child body's frame.
     pub frame2: Pose,
-    /// Position limits [lower, upper], rad.
+    /// Position limits [lower, upper], rad (m for prismatic joints).
     pub limits: Option<[f32; 2]>,
     /// Where rapier keeps it.
     pub handle: JointHandle,
@@ -109,6 +132,16 @@ impl Robot {
         self.links.iter().flat_map(|l| &l.colliders).find(|(n, _)| n == name).map(|(_, h)| *h)
     }
 
+    /// All joints (fixed ones included), parents before children.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// The joint called `name`.
+    pub fn joint(&self, name: &str) -> Option<&Joint> {
+        self.joints.iter().find(|j| j.name == name)
+    }
+
     /// The URDF this robot came from.
     pub fn source(&self) -> &std::path::Path {
         &self.source
@@ -129,14 +162,14 @@ impl Robot {
         self.model
     }
 
-    /// Actuated joint positions, rad, into `out` (length [`Self::dof`]).
+    /// Actuated joint positions, rad (m for prismatic joints), into `out` (length [`Self::dof`]).
     pub fn joint_positions(&self, world: &World, out: &mut [f32]) {
         for (o, &i) in out.iter_mut().zip(&self.actuated) {
             *o = self.joint_position(world, &self.joints[i]);
         }
     }
 
-    /// Actuated joint velocities, rad/s, into `out` (length [`Self::dof`]).
+    /// Actuated joint velocities, rad/s (m/s for prismatic joints), into `out` (length [`Self::dof`]).
     pub fn joint_velocities(&self, world: &World, out: &mut [f32]) {
         for (o, &i) in out.iter_mut().zip(&self.actuated) {
             *o = self.joint_velocity(world, &self.joints[i]);
@@ -147,7 +180,16 @@ impl Robot {
         match j.handle {
             JointHandle::Multibody(h) => {
                 let (mb, id) = world.state.multibody_joints.get(h).expect("robot joint in its world");
-                mb.link(id).expect("multibody link").joint().coords()[3]
+                // SpatialVector coordinates: [lin x, y, z, ang x, y, z]; the free axis is LinX or AngX.
+                let coordinate = if j.kind == JointKind::Prismatic { 0 } else { 3 };
+                mb.link(id).expect("multibody link").joint().coords()[coordinate]
+            }
+            JointHandle::Impulse(_) if j.kind == JointKind::Prismatic => {
+                // The child's joint-frame origin relative to the parent's, along the parent's axis.
+                let b = &world.state.bodies;
+                let f1 = b[j.parent].position() * j.frame1;
+                let f2 = b[j.child].position() * j.frame2;
+                (f2.translation - f1.translation).dot(f1.rotation * Vector::X)
             }
             JointHandle::Impulse(_) => {
                 let b = &world.state.bodies;
@@ -168,6 +210,15 @@ impl Robot {
             JointHandle::Multibody(h) => {
                 let (mb, id) = world.state.multibody_joints.get(h).expect("robot joint in its world");
                 mb.joint_velocity(mb.link(id).expect("multibody link"))[0]
+            }
+            JointHandle::Impulse(_) if j.kind == JointKind::Prismatic => {
+                // The child's velocity at its joint-frame origin relative to the parent body's material
+                // point there, along the parent's axis.
+                let b = &world.state.bodies;
+                let (parent, child) = (&b[j.parent], &b[j.child]);
+                let f1 = parent.position() * j.frame1;
+                let p2 = (child.position() * j.frame2).translation;
+                (child.velocity_at_point(p2) - parent.velocity_at_point(p2)).dot(f1.rotation * Vector::X)
             }
             JointHandle::Impulse(_) => {
                 let b = &world.state.bodies;
@@ -190,11 +241,7 @@ impl Robot {
         bodies[root].set_position(root_pose, false);
         for (j, &a) in self.joints.iter().zip(&angle) {
             let parent = *bodies[j.parent].position();
-            let joint = match j.kind {
-                JointKind::Revolute => Pose::from_rotation(Rotation::from_axis_angle(Vector::X, a)),
-                JointKind::Fixed => Pose::IDENTITY,
-            };
-            bodies[j.child].set_position(parent * j.frame1 * joint * j.frame2.inverse(), false);
+            bodies[j.child].set_position(parent * j.frame1 * j.kind.motion(a) * j.frame2.inverse(), false);
         }
         for l in &self.links {
             let b = &mut bodies[l.body];
@@ -206,15 +253,88 @@ impl Robot {
         }
     }
 
+    /// Forward kinematics without a world: the pose of every link (in [`Self::links`] order) with the root
+    /// at `root_pose` and the actuated joints at `q` (action order; other joints at 0). This is where
+    /// [`Self::place`] puts the bodies.
+    pub fn link_poses(&self, root_pose: Pose, q: &[f32]) -> Vec<Pose> {
+        let mut coordinate = vec![0.0f32; self.joints.len()];
+        for (&i, &qi) in self.actuated.iter().zip(q) {
+            coordinate[i] = qi;
+        }
+        let mut by_body: Vec<(RigidBodyHandle, Pose)> = vec![(self.links[self.root].body, root_pose)];
+        for (j, &c) in self.joints.iter().zip(&coordinate) {
+            let parent = by_body.iter().find(|(b, _)| *b == j.parent).map(|(_, p)| *p).expect("parents come first");
+            by_body.push((j.child, parent * j.frame1 * j.kind.motion(c) * j.frame2.inverse()));
+        }
+        self.links.iter().map(|l| by_body.iter().find(|(b, _)| *b == l.body).map_or(root_pose, |(_, p)| *p)).collect()
+    }
+
+    /// Let the robot's links collide with each other, except links joined by a joint (rapier3d-urdf
+    /// disables contacts across every joint, as PhysX does within an articulation) and the `disabled`
+    /// pairs of link names (e.g. an SRDF's `disable_collisions`). Every link with colliders gets a
+    /// collision-group bit of its own above [`SCENE_GROUP`], and each filter
+    /// leaves out its disabled partners' bits, so the filtering costs nothing per step. Links still collide
+    /// with the scene. At most 30 links may carry colliders.
+    pub fn enable_self_collisions(&self, world: &mut World, disabled: &[(&str, &str)]) -> Result<(), SimError> {
+        let path = self.source.as_path();
+        let bad = |element: String, message: String| SimError::Robot { path: path.to_path_buf(), element, message };
+        for (a, b) in disabled {
+            for name in [a, b] {
+                if self.link(name).is_none() {
+                    return Err(bad(
+                        format!("link \"{name}\""),
+                        "missing (a disabled self-collision pair names it)".into(),
+                    ));
+                }
+            }
+        }
+        let colliding: Vec<&Link> = self.links.iter().filter(|l| !l.colliders.is_empty()).collect();
+        const FIRST_BIT: u32 = 2;
+        if colliding.len() > (32 - FIRST_BIT) as usize {
+            return Err(bad(
+                "robot".into(),
+                format!("{} links carry colliders; self-collision filtering has bits for 30", colliding.len()),
+            ));
+        }
+        let bit = |name: &str| {
+            colliding
+                .iter()
+                .position(|l| l.name == name)
+                .map_or(Group::NONE, |i| Group::from_bits_retain(1 << (FIRST_BIT + i as u32)))
+        };
+        let all_links = colliding.iter().fold(Group::NONE, |g, l| g | bit(&l.name));
+        for link in &colliding {
+            let mut partners = all_links - bit(&link.name);
+            for (a, b) in disabled {
+                if *a == link.name {
+                    partners -= bit(b);
+                } else if *b == link.name {
+                    partners -= bit(a);
+                }
+            }
+            let groups =
+                InteractionGroups::new(ROBOT_GROUP | bit(&link.name), SCENE_GROUP | partners, InteractionTestMode::And);
+            for (_, handle) in &link.colliders {
+                world.state.colliders[*handle].set_collision_groups(groups);
+            }
+        }
+        if let Some(JointHandle::Multibody(h)) = self.joints.first().map(|j| j.handle)
+            && let Some((mb, _)) = world.state.multibody_joints.get_mut(h)
+        {
+            mb.set_self_contacts_enabled(true);
+        }
+        Ok(())
+    }
+
     fn place_multibody(&self, world: &mut World, angle: &[f32]) {
         let mut root_handle = None;
         for (j, &a) in self.joints.iter().zip(angle) {
             let JointHandle::Multibody(h) = j.handle else { continue };
             root_handle = Some(h);
-            if j.kind == JointKind::Revolute {
+            if j.kind != JointKind::Fixed {
                 let (mb, id) = world.state.multibody_joints.get_mut(h).expect("robot joint in its world");
                 let link = mb.link_mut(id).expect("multibody link");
-                let now = link.joint.coords()[3];
+                let now = link.joint.coords()[if j.kind == JointKind::Prismatic { 0 } else { 3 }];
                 link.joint.apply_displacement(&[a - now]);
             }
         }

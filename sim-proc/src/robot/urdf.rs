@@ -119,12 +119,13 @@ impl Robot {
             let src = &urdf.joints[uj.urdf_joint_index];
             let kind = match src.joint_type {
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
                 ref other => {
                     return Err(robot_err(
                         path,
                         format!("joint \"{}\"", src.name),
-                        format!("type {other:?} is not supported (expected revolute, continuous or fixed)"),
+                        format!("type {other:?} is not supported (expected revolute, continuous, prismatic or fixed)"),
                     ));
                 }
             };
@@ -135,7 +136,7 @@ impl Robot {
                 child: links[uj.link2].body,
                 frame1: uj.joint.local_frame1,
                 frame2: uj.joint.local_frame2,
-                limits: uj.joint.limits(JointAxis::AngX).map(|l| [l.min, l.max]),
+                limits: uj.joint.limits(kind.axis()).map(|l| [l.min, l.max]),
                 handle,
             });
         }
@@ -172,8 +173,12 @@ impl Robot {
                 .iter()
                 .position(|j| j.name == *name)
                 .ok_or_else(|| robot_err(path, format!("joint \"{name}\""), "missing (the task actuates it)"))?;
-            if joints[i].kind != JointKind::Revolute {
-                return Err(robot_err(path, format!("joint \"{name}\""), "expected a revolute joint (it is actuated)"));
+            if joints[i].kind == JointKind::Fixed {
+                return Err(robot_err(
+                    path,
+                    format!("joint \"{name}\""),
+                    "expected a revolute or prismatic joint (it is actuated)",
+                ));
             }
             actuated.push(i);
         }

@@ -1,11 +1,54 @@
 //! The paper's tasks, each a world + robot + episode logic with ManiSkill3's semantics (spec `tasks.md`).
 
+pub mod push_cube;
 pub mod quadruped_reach;
+pub mod transport_box;
 
+pub use push_cube::PushCube;
 pub use quadruped_reach::QuadrupedReach;
+pub use transport_box::TransportBox;
+
+use rand::RngExt;
+use rapier3d::prelude::*;
+
+use common::rng::StreamRng;
 
 /// One of the simulated tasks.
 pub enum Task {
     /// ManiSkill3 AnymalC-Reach-v1.
     QuadrupedReach(Box<QuadrupedReach>),
+    /// ManiSkill3 PushCube-v1.
+    PushCube(Box<PushCube>),
+    /// ManiSkill3 UnitreeG1TransportBox-v1.
+    TransportBox(Box<TransportBox>),
+}
+
+/// A pose as ManiSkill flattens it into observations: `[x, y, z, qw, qx, qy, qz]` (`tasks.md` §3.4, §4.4).
+pub fn pose_to_obs(pose: &Pose) -> [f32; 7] {
+    let (p, q) = (pose.translation, pose.rotation);
+    [p.x, p.y, p.z, q.w, q.x, q.y, q.z]
+}
+
+/// One standard-normal draw by the Box–Muller transform of two uniforms from `rng` (ManiSkill draws its
+/// qpos noise from a normal, `tasks.md` §3.5). Computed in f64; always finite.
+pub fn standard_normal(rng: &mut StreamRng) -> f32 {
+    // u1 ∈ (0, 1] so the logarithm is finite.
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
+/// Speeds (m/s or rad/s) beyond which a manipulation world is no longer the physics we simulate but a
+/// solver blow-up; the step is then reported as a terminal fail with finite observations. PhysX caps
+/// every joint at 100 rad/s (`tasks.md` §1), so no ManiSkill joint, or object it pushes, goes faster.
+/// (rapier has no such cap, and the drives never come near it: under 1,500 steps of uniformly random
+/// actions the fastest joint reached 1.3 rad/s on the Panda and 6.0 rad/s on the G1.)
+pub const MANIPULATION_DIVERGED_SPEED: f32 = 100.0;
+
+/// Replace non-finite observation entries by 0 and clamp the rest to ±`limit`, so a blown-up world
+/// never hands NaN or huge values to a learner.
+pub fn sanitize_obs(obs: &mut [f32], limit: f32) {
+    for x in obs.iter_mut() {
+        *x = if x.is_finite() { x.clamp(-limit, limit) } else { 0.0 };
+    }
 }

@@ -1,0 +1,633 @@
+//! `push-cube`: ManiSkill3's PushCube-v1 (spec `tasks.md` §3) on our Panda URDF.
+//!
+//! Push a 4 cm cube lying on a table into a goal region 0.2 m in front of it (+x) with a fixed-base Franka
+//! Panda. 35 observations, 8 actions (7 arm joint deltas + 1 absolute gripper target), 50 control steps
+//! as registered.
+
+use std::path::Path;
+
+use rand::RngExt;
+use rapier3d::prelude::*;
+
+use super::{MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs, standard_normal};
+use crate::error::SimError;
+use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
+use crate::scenario::{Effects, clip_action};
+use crate::world::{PhysicsState, World, WorldSettings};
+use common::rng::StreamRng;
+
+/// The robot description, embedded so the binaries need no asset path at run time.
+pub const URDF: &str = include_str!("../../assets/panda.urdf");
+/// Where [`URDF`] lives in the repository (named in errors).
+pub const URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/panda.urdf");
+
+/// Driven joints in qpos order (`tasks.md` §3.3): the 7 arm joints, then both fingers.
+pub const JOINT_NAMES: [&str; DOF] = [
+    "panda_joint1",
+    "panda_joint2",
+    "panda_joint3",
+    "panda_joint4",
+    "panda_joint5",
+    "panda_joint6",
+    "panda_joint7",
+    "panda_finger_joint1",
+    "panda_finger_joint2",
+];
+/// Driven joints (qpos/qvel entries): 7 arm + 2 fingers.
+pub const DOF: usize = 9;
+/// Number of actions: 7 arm deltas, then 1 gripper target shared by both fingers (`tasks.md` §3.2).
+pub const ACT_DIM: usize = 8;
+/// Number of observations (`tasks.md` §3.4).
+pub const OBS_DIM: usize = 35;
+/// Arm joints (action indices 0–6).
+pub const ARM_DOF: usize = 7;
+/// The reset keyframe (`tasks.md` §3.5): arm `[0, π/8, 0, −5π/8, 0, 3π/4, π/4]`, fingers open at 0.04 m.
+pub const REST_QPOS: [f32; DOF] = [
+    0.0,
+    std::f32::consts::PI / 8.0,
+    0.0,
+    -5.0 * std::f32::consts::PI / 8.0,
+    0.0,
+    3.0 * std::f32::consts::PI / 4.0,
+    std::f32::consts::PI / 4.0,
+    0.04,
+    0.04,
+];
+/// Standard deviation of the per-joint reset noise, rad (`robot_init_qpos_noise`, `tasks.md` §3.5).
+pub const QPOS_NOISE_STD: f32 = 0.02;
+/// Robot base position, m; identity rotation (`tasks.md` §3.5).
+pub const BASE_POSITION: [f32; 3] = [-0.615, 0.0, 0.0];
+/// Arm Δq per unit action, rad (`pd_joint_delta_pos`, ±0.1, `tasks.md` §3.2).
+pub const ARM_ACTION_SCALE: f32 = 0.1;
+/// Gripper target = `GRIPPER_TARGET[0] + GRIPPER_TARGET[1]·a` m, i.e. 0.5·(0.04 + (−0.01)) +
+/// 0.5·(0.04 − (−0.01))·a ∈ [−0.01, 0.04], for both fingers (mimic; `tasks.md` §3.2, §7 pitfall 3).
+pub const GRIPPER_TARGET: [f32; 2] = [0.015, 0.025];
+/// Drive gains of all 9 joints: stiffness 1e3, damping 1e2, force limit 100 (`tasks.md` §3.2).
+pub const DRIVE_GAINS: PdGains = PdGains { stiffness: 1e3, damping: 1e2, force_limit: 100.0 };
+/// Physics steps per control step: 100 Hz / 20 Hz (`tasks.md` §3.1).
+pub const SUBSTEPS: usize = 5;
+/// Physics step, s (`tasks.md` §3.1).
+pub const DT: f32 = 0.01;
+/// Finger material friction (`tasks.md` §3.8).
+pub const FINGER_FRICTION: f32 = 2.0;
+/// Every other material: table, cube, ground, other links (ManiSkill default, `tasks.md` §1, §3.8).
+pub const DEFAULT_FRICTION: f32 = 0.3;
+/// Cube half size, m (`tasks.md` §3.5).
+pub const CUBE_HALF_SIZE: f32 = 0.02;
+/// Cube density, kg/m³ (PhysX default; 0.04³ m³ → 0.064 kg, `tasks.md` §1, §3.5).
+pub const CUBE_DENSITY: f32 = 1000.0;
+/// Cube x and y are drawn from U(−0.1, 0.1) each (`tasks.md` §3.5).
+pub const CUBE_XY_RANGE: [f32; 2] = [-0.1, 0.1];
+/// Goal = cube xy + (0.1 + goal radius, 0) (`tasks.md` §3.5).
+pub const GOAL_FROM_CUBE: [f32; 2] = [0.2, 0.0];
+/// Goal-region radius = success distance, m (`tasks.md` §3.5, §3.6).
+pub const GOAL_RADIUS: f32 = 0.1;
+/// Height of the (visual-only) goal region, the third `goal_pos` entry (`tasks.md` §3.4).
+pub const GOAL_Z: f32 = 1e-3;
+/// The table box in world axes (the 90°-rotated ManiSkill table, `tasks.md` §3.5): half extents ...
+pub const TABLE_HALF_EXTENTS: [f32; 3] = [0.6045, 1.209, 0.4598];
+/// ... and centre, so it spans x ∈ [−0.7245, 0.4845], y ∈ [−1.209, 1.209], z ∈ [−0.9196, 0].
+pub const TABLE_CENTRE: [f32; 3] = [-0.12, 0.0, -0.4598];
+/// The floor under the table, m (`tasks.md` §3.5).
+pub const GROUND_ALTITUDE: f32 = -0.919_642_9;
+/// The push point relative to the cube centre: 2.5 cm behind it (−x) (`tasks.md` §3.7).
+pub const PUSH_OFFSET: [f32; 3] = [-CUBE_HALF_SIZE - 0.005, 0.0, 0.0];
+/// The TCP is "at the push point" within this distance, m (`tasks.md` §3.7).
+pub const REACHED_DISTANCE: f32 = 0.01;
+/// Success needs the cube no higher than this, m: ManiSkill's 0.02 + 0.005 (`tasks.md` §3.6).
+///
+/// Kept as specified (spec §7 pitfall 5): the window is one-sided, and rapier's resting cube sits
+/// slightly *lower* than PhysX's 0.02. Measured with this task's solver (`tests/push_cube.rs`,
+/// `cube_rests_below_the_success_height`): at rest anywhere on the table the cube's centre is at
+/// z = 0.019931 (0.07 mm of contact sink, no measurable jitter), 5.07 mm below the bound; while the
+/// scripted policy pushes it, it stays below 0.0205. Only a cube lifted, or tipped onto an edge
+/// (centre ≥ 0.028), exceeds it, as in ManiSkill.
+pub const SUCCESS_MAX_CUBE_Z: f32 = CUBE_HALF_SIZE + 0.005;
+/// A cube spinning faster than this, rad/s, is a solver blow-up (a 4 cm cube flicked by a finger
+/// moving at 1 m/s spins at about 50 rad/s).
+pub const DIVERGED_CUBE_SPIN: f32 = 1000.0;
+/// The dense reward at success (`tasks.md` §3.7: the code uses 4) and its normaliser.
+pub const MAX_REWARD: f32 = 4.0;
+/// The TCP frame `panda_hand_tcp` in the `panda_link7` body: T(0 0 0.107)·Rz(−π/4)·T(0 0 0.1034)
+/// (`tasks.md` §5.2): translation ...
+pub const TCP_IN_LINK7: [f32; 3] = [0.0, 0.0, 0.107 + 0.1034];
+/// ... and the rotation angle about z, rad.
+pub const TCP_YAW_IN_LINK7: f32 = -std::f32::consts::FRAC_PI_4;
+
+/// Joint model, chosen by measurement: multibody (reduced coordinates).
+///
+/// With impulse joints the Panda's chain does not hold together under its K = 1e3 drives and its mass
+/// ratios (link1's 0.70 kg·m² against 2e-6 kg·m² fingers): during a scripted push the links drift off
+/// the poses their joint coordinates give by up to 43 cm (4 solver iterations), 9 cm (8) or 5 cm (1
+/// iteration of 4 PGS passes), and the scripted pusher succeeds in only 4–6 of 10 episodes. Multibody
+/// joints are exact (|TCP − FK(q)| ≤ 6e-7 m) and the pusher succeeds in 20 of 20. Speed: see
+/// `benches/sim.rs` (with [`SOLVER`] a multibody control step costs about what an impulse one does at
+/// rapier's default 4 iterations).
+pub const JOINT_MODEL: JointModel = JointModel::Multibody;
+
+/// The world's physics settings: one TGS substep per 10 ms step with 16 PGS passes.
+///
+/// ManiSkill runs PhysX TGS at 15 position / 1 velocity iterations (`tasks.md` §3.1). A multibody's cost
+/// is dominated by its mass matrix, rebuilt once per substep, while extra PGS passes are cheap, and the
+/// drives' coupled motor constraints need the passes to converge: the first-step response of joint 1
+/// to alternating ±1 arm actions is 0.0218 rad converged (32 substeps × 8 passes), 0.0212 here, but
+/// 0.0158 with 8 passes, 0.0057 with 4 and 0.0062 at rapier's default 4 substeps × 1 pass. Contacts are
+/// unaffected (the cube rests at the same height for every setting tried).
+pub const SOLVER: WorldSettings = WorldSettings {
+    dt: DT,
+    solver_iterations: 1,
+    internal_pgs_iterations: 16,
+    stabilization_iterations: 1,
+    ground_friction: DEFAULT_FRICTION,
+};
+
+/// The Panda SRDF's `disable_collisions` pairs (`mani_skill/assets/robots/panda/panda_v2.srdf`, 38
+/// pairs; `tasks.md` §3.2), with `panda_hand` read as `panda_link7` (merged into it in our URDF): the
+/// two link7–hand pairs vanish and link6–hand repeats link6–link7, leaving these 35. Pairs of links
+/// joined by a joint are disabled by the loader anyway.
+pub const DISABLED_SELF_COLLISIONS: [(&str, &str); 35] = [
+    ("panda_link7", "panda_leftfinger"),
+    ("panda_link7", "panda_link3"),
+    ("panda_link7", "panda_link4"),
+    ("panda_link7", "panda_link5"),
+    ("panda_link7", "panda_link6"),
+    ("panda_link7", "panda_rightfinger"),
+    ("panda_leftfinger", "panda_link3"),
+    ("panda_leftfinger", "panda_link4"),
+    ("panda_leftfinger", "panda_link6"),
+    ("panda_leftfinger", "panda_link7"),
+    ("panda_leftfinger", "panda_rightfinger"),
+    ("panda_link0", "panda_link1"),
+    ("panda_link0", "panda_link2"),
+    ("panda_link0", "panda_link3"),
+    ("panda_link0", "panda_link4"),
+    ("panda_link1", "panda_link2"),
+    ("panda_link1", "panda_link3"),
+    ("panda_link1", "panda_link4"),
+    ("panda_link2", "panda_link3"),
+    ("panda_link2", "panda_link4"),
+    ("panda_link2", "panda_link6"),
+    ("panda_link3", "panda_link4"),
+    ("panda_link3", "panda_link5"),
+    ("panda_link3", "panda_link6"),
+    ("panda_link3", "panda_link7"),
+    ("panda_link3", "panda_rightfinger"),
+    ("panda_link4", "panda_link5"),
+    ("panda_link4", "panda_link6"),
+    ("panda_link4", "panda_link7"),
+    ("panda_link4", "panda_rightfinger"),
+    ("panda_link5", "panda_link6"),
+    ("panda_link5", "panda_link7"),
+    ("panda_link6", "panda_link7"),
+    ("panda_link6", "panda_rightfinger"),
+    ("panda_link7", "panda_rightfinger"),
+];
+
+const FINGER_COLLIDERS: [&str; 8] = [
+    "leftfinger_base",
+    "leftfinger_base_inner",
+    "leftfinger_slope",
+    "leftfinger_pad",
+    "rightfinger_base",
+    "rightfinger_base_inner",
+    "rightfinger_slope",
+    "rightfinger_pad",
+];
+
+/// How to start an episode other than from the noisy keyframe with a random cube (tests, diagnostics).
+/// The random draws still happen, so the rng advances alike.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ResetOptions {
+    /// Use these joint positions (qpos order) instead of the keyframe plus noise.
+    pub qpos: Option<[f32; DOF]>,
+    /// Put the cube centre here instead of at the drawn (x, y, 0.02); identity rotation.
+    pub cube_position: Option<[f32; 3]>,
+    /// Use this goal (x, y) instead of cube xy + (0.2, 0) + offset.
+    pub goal: Option<[f32; 2]>,
+}
+
+/// The terms of the dense reward (`tasks.md` §3.7), as computed for the last step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RewardTerms {
+    /// ‖push point − TCP‖, 3-D, m.
+    pub push_distance: f32,
+    /// ‖cube_xy − goal_xy‖, m.
+    pub goal_distance: f32,
+    /// |cube_z − 0.02|, m.
+    pub z_deviation: f32,
+    /// Success (cube in the goal region, not lifted).
+    pub success: bool,
+}
+
+impl RewardTerms {
+    /// ManiSkill's dense reward: reach = 1 − tanh(5·d_push); once the TCP is within 1 cm of the push
+    /// point, + place = 1 − tanh(5·d_goal) and + place·(1 − tanh(5·z_dev)); 4 on success (`tasks.md` §3.7).
+    pub fn dense(&self) -> f32 {
+        if self.success {
+            return MAX_REWARD;
+        }
+        let mut reward = 1.0 - (5.0 * self.push_distance).tanh();
+        if self.push_distance < REACHED_DISTANCE {
+            let place = 1.0 - (5.0 * self.goal_distance).tanh();
+            reward += place + place * (1.0 - (5.0 * self.z_deviation).tanh());
+        }
+        reward
+    }
+
+    /// `normalized_dense` = dense / 4, the reward the paper trains on.
+    pub fn normalized(&self) -> f32 {
+        self.dense() / MAX_REWARD
+    }
+}
+
+/// Success by ManiSkill's rule (`tasks.md` §3.6): the cube's xy within 0.1 m of the goal and the cube
+/// not above 0.025 m.
+pub fn is_success(cube: [f32; 3], goal: [f32; 2]) -> bool {
+    let (dx, dy) = (cube[0] - goal[0], cube[1] - goal[1]);
+    (dx * dx + dy * dy).sqrt() < GOAL_RADIUS && cube[2] < SUCCESS_MAX_CUBE_Z
+}
+
+/// What one control step produced (see [`crate::StepOutcome`] for the flags' meaning).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Normalised dense reward.
+    pub reward: f32,
+    /// Success (or a diverged simulation).
+    pub terminated: bool,
+    /// The episode length elapsed.
+    pub truncated: bool,
+    /// Cube in the goal region and on the table.
+    pub success: bool,
+    /// Only a diverged simulation (PushCube has no fail condition).
+    pub fail: bool,
+}
+
+/// The task's world, robot and episode state.
+pub struct PushCube {
+    world: World,
+    robot: Robot,
+    /// The world with the robot at the keyframe and the cube at the origin, restored by every reset.
+    initial: PhysicsState,
+    link7: RigidBodyHandle,
+    cube: RigidBodyHandle,
+    cube_collider: ColliderHandle,
+    table: ColliderHandle,
+    fingers: [ColliderHandle; 8],
+    max_episode_steps: u32,
+    effects: Effects,
+    gains: [PdGains; DOF],
+    goal: [f32; 2],
+    goal_offset: [f32; 2],
+    elapsed: u32,
+    q: [f32; DOF],
+    qd: [f32; DOF],
+    targets: [f32; DOF],
+    obs: [f32; OBS_DIM],
+    terms: RewardTerms,
+    diverged: bool,
+}
+
+impl PushCube {
+    /// The task on the embedded URDF with the chosen joint model ([`JOINT_MODEL`]).
+    pub fn new(max_episode_steps: u32) -> Result<Self, SimError> {
+        Self::with_robot(URDF, Path::new(URDF_PATH), JOINT_MODEL, max_episode_steps)
+    }
+
+    /// The task on another Panda-like URDF (same joint, link and collider names) or joint model.
+    pub fn with_robot(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    }
+
+    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
+    pub fn with_settings(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        settings: &WorldSettings,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        let mut world = World::new(settings);
+        world.set_ground_altitude(GROUND_ALTITUDE);
+        let table = world.add_fixed_box(
+            TABLE_HALF_EXTENTS.into(),
+            Pose::from_translation(TABLE_CENTRE.into()),
+            DEFAULT_FRICTION,
+        );
+        let cube_half = Vector::splat(CUBE_HALF_SIZE);
+        let (cube, cube_collider) = world.add_dynamic_box(
+            cube_half,
+            CUBE_DENSITY,
+            Pose::from_translation(Vector::new(0.0, 0.0, CUBE_HALF_SIZE)),
+            DEFAULT_FRICTION,
+        );
+        let friction: Vec<(&str, f32)> = FINGER_COLLIDERS.iter().map(|&n| (n, FINGER_FRICTION)).collect();
+        let spec = RobotSpec {
+            urdf,
+            source,
+            actuated: &JOINT_NAMES,
+            joint_model,
+            root_pose: base_pose(),
+            fixed_root: true,
+            default_friction: DEFAULT_FRICTION,
+            friction_by_collider: &friction,
+        };
+        let robot = Robot::insert(&mut world, &spec)?;
+        robot.enable_self_collisions(&mut world, &DISABLED_SELF_COLLISIONS)?;
+        let missing = |element: String, what: &str| SimError::Robot {
+            path: source.to_path_buf(),
+            element,
+            message: format!("missing (the task {what})"),
+        };
+        let link7 = robot
+            .link("panda_link7")
+            .ok_or_else(|| missing("link \"panda_link7\"".into(), "carries the TCP on it"))?
+            .body;
+        let mut fingers = [ColliderHandle::invalid(); 8];
+        for (f, name) in fingers.iter_mut().zip(FINGER_COLLIDERS) {
+            *f = robot.collider(name).ok_or_else(|| missing(format!("collision \"{name}\""), "reads its contacts"))?;
+        }
+        robot.place(&mut world, base_pose(), &REST_QPOS);
+        robot.set_drive_targets(&mut world, &REST_QPOS, &[DRIVE_GAINS; DOF]);
+        let initial = world.snapshot();
+        let mut task = Self {
+            world,
+            robot,
+            initial,
+            link7,
+            cube,
+            cube_collider,
+            table,
+            fingers,
+            max_episode_steps,
+            effects: Effects::none(ACT_DIM),
+            gains: [DRIVE_GAINS; DOF],
+            goal: GOAL_FROM_CUBE,
+            goal_offset: [0.0, 0.0],
+            elapsed: 0,
+            q: REST_QPOS,
+            qd: [0.0; DOF],
+            targets: REST_QPOS,
+            obs: [0.0; OBS_DIM],
+            terms: RewardTerms::default(),
+            diverged: false,
+        };
+        task.apply_world_effects();
+        task.observe();
+        Ok(task)
+    }
+
+    /// Make the world what `effects` say: motor strength at once; the goal offset is latched by the next
+    /// reset. (Ground friction and payloads are refused for this task when the scenario is built.)
+    pub fn set_effects(&mut self, effects: &Effects) {
+        self.effects.clone_from(effects);
+        self.apply_world_effects();
+    }
+
+    fn apply_world_effects(&mut self) {
+        // Action index i drives joint i; the gripper action (7) drives both fingers (7 and 8).
+        for (j, g) in self.gains.iter_mut().enumerate() {
+            *g = DRIVE_GAINS.scaled(self.effects.motor_strength[j.min(ACT_DIM - 1)]);
+        }
+    }
+
+    /// Start an episode (restoring the world's initial state, so history never leaks into an episode):
+    /// qpos = keyframe + N(0, 0.02²) per joint, then the fingers reset to 0.04; cube xy ~ U(−0.1, 0.1)²
+    /// at z = 0.02; goal = cube xy + (0.2, 0) + the goal offset in force. Draw order as ManiSkill's:
+    /// the 9 qpos noises, then cube x, then cube y.
+    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        self.reset_with(rng, &ResetOptions::default())
+    }
+
+    /// [`Self::reset`] with overrides.
+    pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
+        self.world.restore(&self.initial);
+        self.apply_world_effects();
+        let mut qpos = REST_QPOS;
+        for q in qpos.iter_mut() {
+            *q += QPOS_NOISE_STD * standard_normal(rng);
+        }
+        qpos[7] = REST_QPOS[7];
+        qpos[8] = REST_QPOS[8];
+        let span = CUBE_XY_RANGE[1] - CUBE_XY_RANGE[0];
+        let ux: f32 = rng.random();
+        let uy: f32 = rng.random();
+        let mut cube = [CUBE_XY_RANGE[0] + span * ux, CUBE_XY_RANGE[0] + span * uy, CUBE_HALF_SIZE];
+        if let Some(q) = options.qpos {
+            qpos = q;
+        }
+        if let Some(p) = options.cube_position {
+            cube = p;
+        }
+        self.goal_offset = self.effects.goal_offset;
+        self.goal =
+            [cube[0] + GOAL_FROM_CUBE[0] + self.goal_offset[0], cube[1] + GOAL_FROM_CUBE[1] + self.goal_offset[1]];
+        if let Some(goal) = options.goal {
+            self.goal = goal;
+        }
+        self.robot.place(&mut self.world, base_pose(), &qpos);
+        // ManiSkill's controller reset: targets = the current qpos (`tasks.md` §1).
+        self.targets = qpos;
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        self.world.place_body_at_rest(self.cube, Pose::from_translation(cube.into()));
+        self.elapsed = 0;
+        self.diverged = false;
+        self.observe();
+        &self.obs
+    }
+
+    /// One control step with an action already through the scenario (clipped again here): arm target =
+    /// current q + 0.1·a, finger targets = 0.015 + 0.025·a₇, held for 5 physics steps; then success,
+    /// reward and observation.
+    pub fn step(&mut self, action: &[f32]) -> StepReport {
+        self.robot.joint_positions(&self.world, &mut self.q);
+        for ((t, &q), &a) in self.targets.iter_mut().zip(&self.q).zip(action).take(ARM_DOF) {
+            *t = q + ARM_ACTION_SCALE * clip_action(a);
+        }
+        let gripper = GRIPPER_TARGET[0] + GRIPPER_TARGET[1] * clip_action(action[ARM_DOF]);
+        self.targets[7] = gripper;
+        self.targets[8] = gripper;
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        for _ in 0..SUBSTEPS {
+            self.world.step();
+        }
+        self.elapsed += 1;
+        self.observe();
+        let success = self.terms.success;
+        StepReport {
+            reward: if self.diverged { 0.0 } else { self.terms.normalized() },
+            terminated: success || self.diverged,
+            truncated: self.elapsed >= self.max_episode_steps,
+            success,
+            fail: self.diverged,
+        }
+    }
+
+    /// Read the state; compute success, the reward terms and the observation.
+    fn observe(&mut self) {
+        self.robot.joint_positions(&self.world, &mut self.q);
+        self.robot.joint_velocities(&self.world, &mut self.qd);
+        let tcp = self.tcp_pose();
+        let cube_body = &self.world.state.bodies[self.cube];
+        let cube_pose = *cube_body.position();
+        let (cube_v, cube_w) = (cube_body.linvel(), cube_body.angvel());
+        let c = cube_pose.translation;
+        let push = c + Vector::from(PUSH_OFFSET);
+        let (gx, gy) = (self.goal[0] - c.x, self.goal[1] - c.y);
+
+        let o = &mut self.obs;
+        o[0..9].copy_from_slice(&self.q);
+        o[9..18].copy_from_slice(&self.qd);
+        o[18..25].copy_from_slice(&pose_to_obs(&tcp));
+        o[25..28].copy_from_slice(&[self.goal[0], self.goal[1], GOAL_Z]);
+        o[28..35].copy_from_slice(&pose_to_obs(&cube_pose));
+
+        let fast = self.qd.iter().any(|v| v.abs() > MANIPULATION_DIVERGED_SPEED)
+            || cube_v.length() > MANIPULATION_DIVERGED_SPEED
+            || cube_w.length() > DIVERGED_CUBE_SPIN;
+        self.diverged |= self.world.diverged() || fast || !o.iter().all(|x| x.is_finite());
+        if self.diverged {
+            sanitize_obs(o, MANIPULATION_DIVERGED_SPEED);
+            self.terms = RewardTerms { push_distance: f32::INFINITY, ..Default::default() };
+            return;
+        }
+        self.terms = RewardTerms {
+            push_distance: (push - tcp.translation).length(),
+            goal_distance: (gx * gx + gy * gy).sqrt(),
+            z_deviation: (c.z - CUBE_HALF_SIZE).abs(),
+            success: is_success(c.into(), self.goal),
+        };
+    }
+
+    /// The TCP (`panda_hand_tcp`) pose, world.
+    pub fn tcp_pose(&self) -> Pose {
+        *self.world.state.bodies[self.link7].position() * tcp_in_link7()
+    }
+
+    /// The current observation (35, `tasks.md` §3.4 order).
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// The reward terms of the last step (or of the reset state).
+    pub fn reward_terms(&self) -> RewardTerms {
+        self.terms
+    }
+
+    /// The action that drives the arm back to the keyframe, (q_rest − q)/0.1 clipped, with the gripper
+    /// open (a₇ = 1 → 0.04 m).
+    pub fn hold_action(&self) -> [f32; ACT_DIM] {
+        let mut q = [0.0; DOF];
+        self.robot.joint_positions(&self.world, &mut q);
+        std::array::from_fn(
+            |i| if i < ARM_DOF { ((REST_QPOS[i] - q[i]) / ARM_ACTION_SCALE).clamp(-1.0, 1.0) } else { 1.0 },
+        )
+    }
+
+    /// Base (`panda_link0`) position, world, m.
+    pub fn base_position(&self) -> [f32; 3] {
+        self.world.state.bodies[self.robot.root().body].translation().into()
+    }
+
+    /// Joint positions (qpos order: 7 arm joints, 2 fingers), rad and m.
+    pub fn joint_positions(&self) -> [f32; DOF] {
+        self.q
+    }
+
+    /// Drive targets of the last step (qpos order).
+    pub fn drive_targets(&self) -> [f32; DOF] {
+        self.targets
+    }
+
+    /// Drive gains in force (after any motor-strength perturbation), qpos order.
+    pub fn drive_gains(&self) -> [PdGains; DOF] {
+        self.gains
+    }
+
+    /// The cube's pose, world.
+    pub fn cube_pose(&self) -> Pose {
+        *self.world.state.bodies[self.cube].position()
+    }
+
+    /// The cube's mass, kg.
+    pub fn cube_mass(&self) -> f32 {
+        self.world.state.bodies[self.cube].mass()
+    }
+
+    /// The goal (x, y), m.
+    pub fn goal(&self) -> [f32; 2] {
+        self.goal
+    }
+
+    /// The goal offset latched at the last reset.
+    pub fn goal_offset(&self) -> [f32; 2] {
+        self.goal_offset
+    }
+
+    /// Control steps since the reset.
+    pub fn elapsed_steps(&self) -> u32 {
+        self.elapsed
+    }
+
+    /// Total contact force on the cube from the finger colliders in the last physics step, N.
+    pub fn finger_cube_force(&self) -> f32 {
+        self.fingers.iter().map(|&f| self.world.pair_contact_force(self.cube_collider, f)).sum::<Vector>().length()
+    }
+
+    /// Contact force on the cube from the table in the last physics step, N.
+    pub fn table_cube_force(&self) -> Vector {
+        self.world.pair_contact_force(self.cube_collider, self.table)
+    }
+
+    /// The friction coefficient the solver uses between a finger and the cube: PhysX's average of 2.0
+    /// and 0.3 = 1.15.
+    pub fn finger_cube_friction(&self) -> f32 {
+        self.world.pair_friction(self.fingers[3], self.cube_collider)
+    }
+
+    /// Whether the simulation blew up in this episode (reported as a terminal fail).
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// The world (read-only), for diagnostics.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The robot's handles and frames.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The cube's collider.
+    pub fn cube_collider(&self) -> ColliderHandle {
+        self.cube_collider
+    }
+
+    /// The table's collider.
+    pub fn table_collider(&self) -> ColliderHandle {
+        self.table
+    }
+}
+
+/// The robot base pose: (−0.615, 0, 0), identity rotation (`tasks.md` §3.5).
+pub fn base_pose() -> Pose {
+    Pose::from_translation(BASE_POSITION.into())
+}
+
+/// The `panda_hand_tcp` frame in the `panda_link7` body ([`TCP_IN_LINK7`], [`TCP_YAW_IN_LINK7`]).
+pub fn tcp_in_link7() -> Pose {
+    Pose::from_parts(TCP_IN_LINK7.into(), Rotation::from_rotation_z(TCP_YAW_IN_LINK7))
+}
+
+/// The TCP pose for base pose [`base_pose`] and joint positions `q` (qpos order), by forward kinematics
+/// on `robot`'s joint frames (no world needed; e.g. for a scripted controller's Jacobian).
+pub fn tcp_pose_at(robot: &Robot, q: &[f32]) -> Pose {
+    let link7 = robot.links().iter().position(|l| l.name == "panda_link7").expect("panda_link7");
+    robot.link_poses(base_pose(), q)[link7] * tcp_in_link7()
+}

@@ -1,0 +1,666 @@
+//! `transport-box`: ManiSkill3's UnitreeG1TransportBox-v1 (spec `tasks.md` §4) on our G1 upper-body URDF.
+//!
+//! A G1 upper body welded at the pelvis turns to the table behind its right side (−y), grasps a
+//! 4.147 kg box between both hands, turns to the other table (+y), puts the box down and lets go.
+//! 77 observations, 25 delta-position actions, 100 control steps as registered.
+
+use std::path::Path;
+
+use rand::RngExt;
+use rapier3d::prelude::*;
+
+use super::{MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs};
+use crate::error::SimError;
+use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
+use crate::scenario::{Effects, clip_action};
+use crate::world::{PhysicsState, World, WorldSettings};
+use common::rng::StreamRng;
+
+/// The robot description, embedded so the binaries need no asset path at run time.
+pub const URDF: &str = include_str!("../../assets/g1_upper_body.urdf");
+/// Where [`URDF`] lives in the repository (named in errors).
+pub const URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/g1_upper_body.urdf");
+
+/// Actuated joints in action/qpos order (`tasks.md` §4.3): torso, the arms interleaved left/right, then
+/// the hands breadth-first.
+pub const JOINT_NAMES: [&str; ACT_DIM] = [
+    "torso_joint",
+    "left_shoulder_pitch_joint",
+    "right_shoulder_pitch_joint",
+    "left_shoulder_roll_joint",
+    "right_shoulder_roll_joint",
+    "left_shoulder_yaw_joint",
+    "right_shoulder_yaw_joint",
+    "left_elbow_pitch_joint",
+    "right_elbow_pitch_joint",
+    "left_elbow_roll_joint",
+    "right_elbow_roll_joint",
+    "left_zero_joint",
+    "left_three_joint",
+    "left_five_joint",
+    "right_zero_joint",
+    "right_three_joint",
+    "right_five_joint",
+    "left_one_joint",
+    "left_four_joint",
+    "left_six_joint",
+    "right_one_joint",
+    "right_four_joint",
+    "right_six_joint",
+    "left_two_joint",
+    "right_two_joint",
+];
+/// Number of actions = actuated joints (`tasks.md` §4.2).
+pub const ACT_DIM: usize = 25;
+/// Number of observations (`tasks.md` §4.4).
+pub const OBS_DIM: usize = 77;
+/// Action indices 0–10 (torso and arms) move Δq = 0.2·a rad, 11–24 (hand joints) Δq = 0.5·a rad
+/// (`tasks.md` §4.2).
+pub const BODY_DOF: usize = 11;
+/// Torso and arm Δq per unit action, rad.
+pub const BODY_ACTION_SCALE: f32 = 0.2;
+/// Hand-joint Δq per unit action, rad.
+pub const HAND_ACTION_SCALE: f32 = 0.5;
+/// Drive gains of all 25 joints: stiffness 1e3, damping 1e2, force limit 100 (`tasks.md` §4.2).
+pub const DRIVE_GAINS: PdGains = PdGains { stiffness: 1e3, damping: 1e2, force_limit: 100.0 };
+/// The reset pose: all zero except the shoulder rolls, left +1.25, right −1.25 (arms raised sideways;
+/// `tasks.md` §4.5). No noise.
+pub const REST_QPOS: [f32; ACT_DIM] = {
+    let mut q = [0.0; ACT_DIM];
+    q[3] = 1.25;
+    q[4] = -1.25;
+    q
+};
+/// Pelvis position, m; identity rotation, welded (`tasks.md` §4.5).
+pub const PELVIS_POSITION: [f32; 3] = [-0.1, 0.0, 0.755];
+/// Physics steps per control step: 100 Hz / 20 Hz (`tasks.md` §4.1).
+pub const SUBSTEPS: usize = 5;
+/// Physics step, s (`tasks.md` §4.1).
+pub const DT: f32 = 0.01;
+/// Finger and palm material friction (`tasks.md` §4.8).
+pub const HAND_FRICTION: f32 = 2.0;
+/// Every other material: box, tables, ground, other links (`tasks.md` §1, §4.8).
+pub const DEFAULT_FRICTION: f32 = 0.3;
+/// Each table is a box of these half extents (`tasks.md` §4.5) ...
+pub const TABLE_HALF_EXTENTS: [f32; 3] = [0.829_028_6, 0.414_514_3, 0.315_306_14];
+/// ... standing on the ground, so its top is at z = 0.630612274.
+pub const TABLE_TOP: f32 = 2.0 * TABLE_HALF_EXTENTS[2];
+/// Centre xy of `table-1`, the destination (+y) ...
+pub const DESTINATION_TABLE_XY: [f32; 2] = [0.0, 0.66];
+/// ... and of `table-2`, where the box starts (−y).
+pub const START_TABLE_XY: [f32; 2] = [0.0, -0.66];
+/// Box half extents, m (`tasks.md` §4.5).
+pub const BOX_HALF_EXTENTS: [f32; 3] = [0.18, 0.12, 0.12];
+/// Box density, kg/m³: 0.36 × 0.24 × 0.24 m³ × 200 = 4.1472 kg (`tasks.md` §4.5).
+pub const BOX_DENSITY: f32 = 200.0;
+/// Box x ~ U(−0.05, 0.2) − 0.1 (`tasks.md` §4.5; the code, not the docstring).
+pub const BOX_X_RANGE: [f32; 2] = [-0.15, 0.10];
+/// Box y ~ U(−0.05, 0.05) − 0.37.
+pub const BOX_Y_RANGE: [f32; 2] = [-0.42, -0.32];
+/// Box spawn height, m (0.2 mm above where it rests in PhysX).
+pub const BOX_SPAWN_Z: f32 = 0.7508;
+/// Box yaw ~ U(0, π/6) about z (`random_quaternions(lock_x, lock_y, bounds=(0, π/6))`).
+pub const BOX_YAW_RANGE: [f32; 2] = [0.0, std::f32::consts::FRAC_PI_6];
+/// The right hand's grasp point in the box frame (`tasks.md` §4.6) ...
+pub const RIGHT_GRASP_POINT: [f32; 3] = [-0.165, 0.07, 0.05];
+/// ... and the left hand's.
+pub const LEFT_GRASP_POINT: [f32; 3] = [0.165, 0.07, 0.05];
+/// A hand holds the box when the L1 norm of its links' summed contact force exceeds this, N (`tasks.md`
+/// §4.6, §7 pitfall 4).
+pub const GRASP_FORCE: f32 = 10.0;
+/// ... and its TCP is below its grasp point + this, m.
+pub const GRASP_TCP_Z_MARGIN: f32 = 0.04;
+/// The box is "at the correct table" in height when its centre is in this open window, m.
+///
+/// ManiSkill's window is (0.750, 0.751) around PhysX's resting height 0.75061 (`tasks.md` §4.6, §7
+/// pitfall 5), and it is kept unchanged because rapier's resting height sits inside it with the same
+/// margins. Measured with this task's solver (`tests/transport_box.rs`,
+/// `box_rests_inside_the_success_window`): dropped from 0.7508 onto either table at yaws 0…π/2 and
+/// positions across both tables, the box settles at z = 0.75053–0.75055 (0.07 mm deeper than PhysX:
+/// rapier's soft contacts converge to well under their 1 mm allowed linear error at this mass), with no
+/// measurable jitter at rest (< 1e-7 m); put down and released by the hands (the scripted transport in
+/// the same tests) it is at 0.75060–0.75071 when the success registers, still settling, and then
+/// comes to rest at 0.75053 too. That is 0.53 mm above the lower bound and 0.46 mm below
+/// the upper one (PhysX: 0.61 / 0.39 mm), so a box still held ≥ 0.5 mm above the table, or one tilted
+/// onto an edge, fails as in ManiSkill.
+pub const SUCCESS_BOX_Z: [f32; 2] = [0.750, 0.751];
+/// The box is over the destination table when −0.78 < x < 0.78 and 0.3 < y < 1.0 (`tasks.md` §4.6).
+pub const SUCCESS_BOX_XY: [[f32; 2]; 2] = [[-0.78, 0.78], [0.3, 1.0]];
+/// The torso faces the start table when −1.7 < q₀ < −1.4 (`tasks.md` §4.6).
+pub const FACING_START_TABLE: [f32; 2] = [-1.7, -1.4];
+/// The dense reward at success (`tasks.md` §4.7) and its normaliser.
+pub const MAX_REWARD: f32 = 5.0;
+/// The TCP frames in the merged elbow-roll bodies: palm (+0.12 x) then tcp (+0.07 x, ∓0.035 y)
+/// (`tasks.md` §5.3): left ...
+pub const LEFT_TCP_IN_ELBOW_ROLL: [f32; 3] = [0.19, -0.035, 0.0];
+/// ... and right.
+pub const RIGHT_TCP_IN_ELBOW_ROLL: [f32; 3] = [0.19, 0.035, 0.0];
+
+/// Joint model, chosen by measurement: multibody (reduced coordinates).
+///
+/// Under random actions impulse joints let the G1's links drift off the poses their joint coordinates
+/// give by 8–15 cm at the TCPs (1–4 solver iterations, up to 8 PGS passes): the 1e-6 kg·m² fingers on
+/// K = 1e3 drives do not converge in maximal coordinates. Impulse joints for the 14 finger joints only
+/// (a multibody trunk) still leave the finger links 1–4 cm off. Multibody joints are exact
+/// (|TCP − FK(q)| ≤ 4e-7 m). They cost 3–5× more per step here (25 degrees of freedom; see
+/// `benches/sim.rs`), the price of a hand that can hold a box.
+pub const JOINT_MODEL: JointModel = JointModel::Multibody;
+
+/// The world's physics settings: one TGS substep per 10 ms step with 64 PGS passes.
+///
+/// ManiSkill runs PhysX TGS at 15 position / 1 velocity iterations (`tasks.md` §4.1). The multibody's
+/// 25 × 25 mass matrix, rebuilt once per substep, dominates the cost (about 0.2 ms per substep), while
+/// PGS passes are cheap (64 cost about 25% more than 16). The coupled arm drives need them: after one
+/// control step of alternating ±0.5 actions from the reset pose, the right shoulder pitch has moved
+/// +0.008 rad converged (32 substeps × 8 passes), −0.005 with these settings, −0.024 with 16 passes and
+/// −0.037 at rapier's default 4 substeps × 1 pass (which also costs 2.6× more). A cost of the single
+/// substep: a finger driven into its limit with the full 100 N·m force limit (ManiSkill's, 140× the
+/// URDF's 0.7 N·m) sits up to 0.043 rad past it; with 16 substeps the first-step overshoot falls from
+/// 0.02 to 0.002 rad, at about 16× the cost.
+pub const SOLVER: WorldSettings = WorldSettings {
+    dt: DT,
+    solver_iterations: 1,
+    internal_pgs_iterations: 64,
+    stabilization_iterations: 1,
+    ground_friction: DEFAULT_FRICTION,
+};
+
+/// ManiSkill's self-collision groups (`g1_upper_body.py` `_after_init`, `tasks.md` §4.2): links that share
+/// a group never collide. The left (right) hand group holds fingers one, three–six, the palm and the
+/// elbow-roll link (merged into one body in our URDF); the `two` links are left out on purpose. The
+/// torso group holds the torso and both shoulder-roll links.
+pub const SELF_COLLISION_GROUPS: [&[&str]; 3] = [
+    &["left_one_link", "left_three_link", "left_four_link", "left_five_link", "left_six_link", "left_elbow_roll_link"],
+    &[
+        "right_one_link",
+        "right_three_link",
+        "right_four_link",
+        "right_five_link",
+        "right_six_link",
+        "right_elbow_roll_link",
+    ],
+    &["torso_link", "left_shoulder_roll_link", "right_shoulder_roll_link"],
+];
+
+/// The colliders whose contact force with the box makes a hand's grasp force: five, three and the
+/// palm (`tasks.md` §4.6), left then right.
+pub const GRASP_COLLIDERS: [[&str; 3]; 2] =
+    [["left_five", "left_three", "left_palm"], ["right_five", "right_three", "right_palm"]];
+
+const HAND_FRICTION_COLLIDERS: [&str; 14] = [
+    "left_one",
+    "left_two",
+    "left_three",
+    "left_four",
+    "left_five",
+    "left_six",
+    "left_palm",
+    "right_one",
+    "right_two",
+    "right_three",
+    "right_four",
+    "right_five",
+    "right_six",
+    "right_palm",
+];
+
+/// How to start an episode other than from the reset pose with a random box (tests, diagnostics). The
+/// random draws still happen, so the rng advances alike.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ResetOptions {
+    /// Use these joint positions (action order) instead of the reset pose.
+    pub qpos: Option<[f32; ACT_DIM]>,
+    /// Put the box here instead of the drawn pose.
+    pub box_pose: Option<Pose>,
+}
+
+/// What the staged reward and success are computed from (`tasks.md` §4.6, §4.7), for the last step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RewardTerms {
+    /// Torso yaw q₀, rad.
+    pub torso_yaw: f32,
+    /// Left shoulder roll q₃, rad.
+    pub left_shoulder_roll: f32,
+    /// Right shoulder roll q₄, rad.
+    pub right_shoulder_roll: f32,
+    /// ‖right TCP − right grasp point‖, m.
+    pub right_grasp_distance: f32,
+    /// ‖left TCP − left grasp point‖, m.
+    pub left_grasp_distance: f32,
+    /// Both hands hold the box (forces > 10 N, TCPs below their grasp points + 0.04).
+    pub grasped: bool,
+    /// Box centre over the destination table's region.
+    pub at_table_xy: bool,
+    /// Box centre in the resting-height window.
+    pub at_table_z: bool,
+}
+
+impl RewardTerms {
+    /// −1.7 < q₀ < −1.4.
+    pub fn facing_start_table(&self) -> bool {
+        FACING_START_TABLE[0] < self.torso_yaw && self.torso_yaw < FACING_START_TABLE[1]
+    }
+
+    /// Not grasped, on the destination table in xy and resting in z (`tasks.md` §4.6).
+    pub fn success(&self) -> bool {
+        !self.grasped && self.at_table_xy && self.at_table_z
+    }
+
+    /// ManiSkill's staged dense reward, later stages overwriting earlier ones (`tasks.md` §4.7):
+    /// turn to −1.4; facing: arms down and TCPs to the grasp points; grasped: turn to +1.4; over the
+    /// destination: open the arms; success: 5.
+    pub fn dense(&self) -> f32 {
+        let q0 = self.torso_yaw;
+        let (q3, q4) = (self.left_shoulder_roll, self.right_shoulder_roll);
+        let mut r = 1.0 - (q0 + 1.4).abs().tanh();
+        if self.facing_start_table() {
+            r = 1.0
+                + (1.0 - q3.abs().tanh()) / 4.0
+                + (1.0 - q4.abs().tanh()) / 4.0
+                + (1.0 - (3.0 * self.right_grasp_distance).tanh()) / 4.0
+                + (1.0 - (3.0 * self.left_grasp_distance).tanh()) / 4.0;
+        }
+        if self.grasped {
+            r = 2.0 + 1.0 - ((q0 - 1.4).abs() / 5.0).tanh();
+        }
+        if self.at_table_xy {
+            r = 3.0 + (1.0 - (q3 - 1.25).abs().tanh()) / 2.0 + (1.0 - (q4 + 1.25).abs().tanh()) / 2.0;
+        }
+        if self.success() {
+            r = MAX_REWARD;
+        }
+        r
+    }
+
+    /// `normalized_dense` = dense / 5, the reward the paper trains on.
+    pub fn normalized(&self) -> f32 {
+        self.dense() / MAX_REWARD
+    }
+}
+
+/// Whether a box centre is over the destination table's region and in the resting-height window.
+pub fn box_at_destination(p: [f32; 3]) -> (bool, bool) {
+    let [[x0, x1], [y0, y1]] = SUCCESS_BOX_XY;
+    let xy = x0 < p[0] && p[0] < x1 && y0 < p[1] && p[1] < y1;
+    let z = SUCCESS_BOX_Z[0] < p[2] && p[2] < SUCCESS_BOX_Z[1];
+    (xy, z)
+}
+
+/// A hand's grasp force: the L1 norm of the vector sum of its links' contact forces with the box.
+pub fn grasp_force(forces: &[Vector]) -> f32 {
+    let f: Vector = forces.iter().copied().sum();
+    f.x.abs() + f.y.abs() + f.z.abs()
+}
+
+/// What one control step produced (see [`crate::StepOutcome`] for the flags' meaning).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Normalised dense reward.
+    pub reward: f32,
+    /// Success (or a diverged simulation).
+    pub terminated: bool,
+    /// The episode length elapsed.
+    pub truncated: bool,
+    /// The box rests on the destination table and no hand holds it.
+    pub success: bool,
+    /// Only a diverged simulation (the task has no fail condition).
+    pub fail: bool,
+}
+
+/// The task's world, robot and episode state.
+pub struct TransportBox {
+    world: World,
+    robot: Robot,
+    /// The world at the reset pose with the box on the start table, restored by every reset.
+    initial: PhysicsState,
+    elbow_rolls: [RigidBodyHandle; 2],
+    box_body: RigidBodyHandle,
+    box_collider: ColliderHandle,
+    tables: [ColliderHandle; 2],
+    grasp_colliders: [[ColliderHandle; 3]; 2],
+    max_episode_steps: u32,
+    effects: Effects,
+    gains: [PdGains; ACT_DIM],
+    elapsed: u32,
+    q: [f32; ACT_DIM],
+    qd: [f32; ACT_DIM],
+    targets: [f32; ACT_DIM],
+    obs: [f32; OBS_DIM],
+    terms: RewardTerms,
+    hand_forces: [f32; 2],
+    diverged: bool,
+}
+
+impl TransportBox {
+    /// The task on the embedded URDF with the chosen joint model ([`JOINT_MODEL`]).
+    pub fn new(max_episode_steps: u32) -> Result<Self, SimError> {
+        Self::with_robot(URDF, Path::new(URDF_PATH), JOINT_MODEL, max_episode_steps)
+    }
+
+    /// The task on another G1-like URDF (same joint, link and collider names) or joint model.
+    pub fn with_robot(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    }
+
+    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
+    pub fn with_settings(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        settings: &WorldSettings,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        let mut world = World::new(settings);
+        let half = Vector::from(TABLE_HALF_EXTENTS);
+        let table_at = |xy: [f32; 2]| Pose::from_translation(Vector::new(xy[0], xy[1], half.z));
+        let destination = world.add_fixed_box(half, table_at(DESTINATION_TABLE_XY), DEFAULT_FRICTION);
+        let start = world.add_fixed_box(half, table_at(START_TABLE_XY), DEFAULT_FRICTION);
+        let spawn = Pose::from_translation(Vector::new(
+            0.5 * (BOX_X_RANGE[0] + BOX_X_RANGE[1]),
+            0.5 * (BOX_Y_RANGE[0] + BOX_Y_RANGE[1]),
+            BOX_SPAWN_Z,
+        ));
+        let (box_body, box_collider) =
+            world.add_dynamic_box(BOX_HALF_EXTENTS.into(), BOX_DENSITY, spawn, DEFAULT_FRICTION);
+        let friction: Vec<(&str, f32)> = HAND_FRICTION_COLLIDERS.iter().map(|&n| (n, HAND_FRICTION)).collect();
+        let spec = RobotSpec {
+            urdf,
+            source,
+            actuated: &JOINT_NAMES,
+            joint_model,
+            root_pose: pelvis_pose(),
+            fixed_root: true,
+            default_friction: DEFAULT_FRICTION,
+            friction_by_collider: &friction,
+        };
+        let robot = Robot::insert(&mut world, &spec)?;
+        let mut disabled = Vec::new();
+        for group in SELF_COLLISION_GROUPS {
+            for (i, a) in group.iter().enumerate() {
+                disabled.extend(group[i + 1..].iter().map(|b| (*a, *b)));
+            }
+        }
+        robot.enable_self_collisions(&mut world, &disabled)?;
+        let missing = |element: String, what: &str| SimError::Robot {
+            path: source.to_path_buf(),
+            element,
+            message: format!("missing (the task {what})"),
+        };
+        let link_body = |name: &str| {
+            robot.link(name).map(|l| l.body).ok_or_else(|| missing(format!("link \"{name}\""), "carries a TCP on it"))
+        };
+        let elbow_rolls = [link_body("left_elbow_roll_link")?, link_body("right_elbow_roll_link")?];
+        let mut grasp_colliders = [[ColliderHandle::invalid(); 3]; 2];
+        for (hand, names) in grasp_colliders.iter_mut().zip(GRASP_COLLIDERS) {
+            for (c, name) in hand.iter_mut().zip(names) {
+                *c = robot
+                    .collider(name)
+                    .ok_or_else(|| missing(format!("collision \"{name}\""), "reads its contacts"))?;
+            }
+        }
+        robot.place(&mut world, pelvis_pose(), &REST_QPOS);
+        robot.set_drive_targets(&mut world, &REST_QPOS, &[DRIVE_GAINS; ACT_DIM]);
+        let initial = world.snapshot();
+        let mut task = Self {
+            world,
+            robot,
+            initial,
+            elbow_rolls,
+            box_body,
+            box_collider,
+            tables: [destination, start],
+            grasp_colliders,
+            max_episode_steps,
+            effects: Effects::none(ACT_DIM),
+            gains: [DRIVE_GAINS; ACT_DIM],
+            elapsed: 0,
+            q: REST_QPOS,
+            qd: [0.0; ACT_DIM],
+            targets: REST_QPOS,
+            obs: [0.0; OBS_DIM],
+            terms: RewardTerms::default(),
+            hand_forces: [0.0; 2],
+            diverged: false,
+        };
+        task.apply_world_effects();
+        task.observe();
+        Ok(task)
+    }
+
+    /// Make the world what `effects` say: motor strength at once. (Ground friction, payloads and goal
+    /// offsets are refused for this task when the scenario is built.)
+    pub fn set_effects(&mut self, effects: &Effects) {
+        self.effects.clone_from(effects);
+        self.apply_world_effects();
+    }
+
+    fn apply_world_effects(&mut self) {
+        for (g, &s) in self.gains.iter_mut().zip(&self.effects.motor_strength) {
+            *g = DRIVE_GAINS.scaled(s);
+        }
+    }
+
+    /// Start an episode (restoring the world's initial state): the reset pose without noise, the box at
+    /// x ~ U(−0.15, 0.10), y ~ U(−0.42, −0.32), z = 0.7508, yaw ~ U(0, π/6), drawn in that order.
+    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        self.reset_with(rng, &ResetOptions::default())
+    }
+
+    /// [`Self::reset`] with overrides.
+    pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
+        self.world.restore(&self.initial);
+        self.apply_world_effects();
+        let draw = |rng: &mut StreamRng, [lo, hi]: [f32; 2]| lo + (hi - lo) * rng.random::<f32>();
+        let x = draw(rng, BOX_X_RANGE);
+        let y = draw(rng, BOX_Y_RANGE);
+        let yaw = draw(rng, BOX_YAW_RANGE);
+        let box_pose = options
+            .box_pose
+            .unwrap_or(Pose::from_parts(Vector::new(x, y, BOX_SPAWN_Z), Rotation::from_rotation_z(yaw)));
+        let qpos = options.qpos.unwrap_or(REST_QPOS);
+        self.robot.place(&mut self.world, pelvis_pose(), &qpos);
+        // ManiSkill's controller reset: targets = the current qpos (`tasks.md` §1).
+        self.targets = qpos;
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        self.world.place_body_at_rest(self.box_body, box_pose);
+        self.elapsed = 0;
+        self.diverged = false;
+        self.observe();
+        &self.obs
+    }
+
+    /// One control step with an action already through the scenario (clipped again here): target =
+    /// current q + 0.2·a (torso, arms) or + 0.5·a (hands), held for 5 physics steps; then success,
+    /// reward and observation.
+    pub fn step(&mut self, action: &[f32]) -> StepReport {
+        self.robot.joint_positions(&self.world, &mut self.q);
+        for (i, ((t, &q), &a)) in self.targets.iter_mut().zip(&self.q).zip(action).enumerate() {
+            let scale = if i < BODY_DOF { BODY_ACTION_SCALE } else { HAND_ACTION_SCALE };
+            *t = q + scale * clip_action(a);
+        }
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        for _ in 0..SUBSTEPS {
+            self.world.step();
+        }
+        self.elapsed += 1;
+        self.observe();
+        let success = !self.diverged && self.terms.success();
+        StepReport {
+            reward: if self.diverged { 0.0 } else { self.terms.normalized() },
+            terminated: success || self.diverged,
+            truncated: self.elapsed >= self.max_episode_steps,
+            success,
+            fail: self.diverged,
+        }
+    }
+
+    /// Read the state; compute grasp, success, the reward terms and the observation.
+    fn observe(&mut self) {
+        self.robot.joint_positions(&self.world, &mut self.q);
+        self.robot.joint_velocities(&self.world, &mut self.qd);
+        let [left_tcp, right_tcp] = self.tcp_poses();
+        let box_rb = &self.world.state.bodies[self.box_body];
+        let box_pose = *box_rb.position();
+        let (box_v, box_w) = (box_rb.linvel(), box_rb.angvel());
+        let b = box_pose.translation;
+        let right_grasp = box_pose * Vector::from(RIGHT_GRASP_POINT);
+        let left_grasp = box_pose * Vector::from(LEFT_GRASP_POINT);
+        for (f, hand) in self.hand_forces.iter_mut().zip(&self.grasp_colliders) {
+            let forces = hand.map(|c| self.world.pair_contact_force(c, self.box_collider));
+            *f = grasp_force(&forces);
+        }
+        let grasped = self.hand_forces.iter().all(|&f| f > GRASP_FORCE)
+            && right_tcp.translation.z < right_grasp.z + GRASP_TCP_Z_MARGIN
+            && left_tcp.translation.z < left_grasp.z + GRASP_TCP_Z_MARGIN;
+
+        let o = &mut self.obs;
+        o[0..25].copy_from_slice(&self.q);
+        o[25..50].copy_from_slice(&self.qd);
+        o[50..57].copy_from_slice(&pose_to_obs(&right_tcp));
+        o[57..64].copy_from_slice(&pose_to_obs(&left_tcp));
+        o[64..71].copy_from_slice(&pose_to_obs(&box_pose));
+        o[71..74].copy_from_slice(&(b - right_tcp.translation).to_array());
+        o[74..77].copy_from_slice(&(b - left_tcp.translation).to_array());
+
+        let fast = self.qd.iter().any(|v| v.abs() > MANIPULATION_DIVERGED_SPEED)
+            || box_v.length() > MANIPULATION_DIVERGED_SPEED
+            || box_w.length() > MANIPULATION_DIVERGED_SPEED;
+        self.diverged |= self.world.diverged() || fast || !o.iter().all(|x| x.is_finite());
+        if self.diverged {
+            sanitize_obs(o, MANIPULATION_DIVERGED_SPEED);
+            self.terms = RewardTerms::default();
+            return;
+        }
+        let (at_table_xy, at_table_z) = box_at_destination(b.into());
+        self.terms = RewardTerms {
+            torso_yaw: self.q[0],
+            left_shoulder_roll: self.q[3],
+            right_shoulder_roll: self.q[4],
+            right_grasp_distance: (right_tcp.translation - right_grasp).length(),
+            left_grasp_distance: (left_tcp.translation - left_grasp).length(),
+            grasped,
+            at_table_xy,
+            at_table_z,
+        };
+    }
+
+    /// The left and right TCP (`left_tcp_link`, `right_tcp_link`) poses, world.
+    pub fn tcp_poses(&self) -> [Pose; 2] {
+        let body = |i: usize| *self.world.state.bodies[self.elbow_rolls[i]].position();
+        [body(0) * left_tcp_in_elbow_roll(), body(1) * right_tcp_in_elbow_roll()]
+    }
+
+    /// The current observation (77, `tasks.md` §4.4 order).
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// The reward terms of the last step (or of the reset state).
+    pub fn reward_terms(&self) -> RewardTerms {
+        self.terms
+    }
+
+    /// The left and right hands' grasp forces in the last physics step (L1 norm of the summed five,
+    /// three and palm contact forces with the box), N.
+    pub fn hand_forces(&self) -> [f32; 2] {
+        self.hand_forces
+    }
+
+    /// The action that drives every joint back to the reset pose: (q_rest − q)/scale, clipped.
+    pub fn hold_action(&self) -> [f32; ACT_DIM] {
+        let mut q = [0.0; ACT_DIM];
+        self.robot.joint_positions(&self.world, &mut q);
+        std::array::from_fn(|i| {
+            let scale = if i < BODY_DOF { BODY_ACTION_SCALE } else { HAND_ACTION_SCALE };
+            ((REST_QPOS[i] - q[i]) / scale).clamp(-1.0, 1.0)
+        })
+    }
+
+    /// Pelvis position, world, m.
+    pub fn base_position(&self) -> [f32; 3] {
+        self.world.state.bodies[self.robot.root().body].translation().into()
+    }
+
+    /// Joint positions (action order), rad.
+    pub fn joint_positions(&self) -> [f32; ACT_DIM] {
+        self.q
+    }
+
+    /// Drive targets of the last step (action order), rad.
+    pub fn drive_targets(&self) -> [f32; ACT_DIM] {
+        self.targets
+    }
+
+    /// Drive gains in force (after any motor-strength perturbation), action order.
+    pub fn drive_gains(&self) -> [PdGains; ACT_DIM] {
+        self.gains
+    }
+
+    /// The box's pose, world.
+    pub fn box_pose(&self) -> Pose {
+        *self.world.state.bodies[self.box_body].position()
+    }
+
+    /// The box's mass, kg.
+    pub fn box_mass(&self) -> f32 {
+        self.world.state.bodies[self.box_body].mass()
+    }
+
+    /// Contact force on the box from the destination and the start table in the last physics step, N.
+    pub fn table_box_forces(&self) -> [Vector; 2] {
+        self.tables.map(|t| self.world.pair_contact_force(self.box_collider, t))
+    }
+
+    /// Control steps since the reset.
+    pub fn elapsed_steps(&self) -> u32 {
+        self.elapsed
+    }
+
+    /// Whether the simulation blew up in this episode (reported as a terminal fail).
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// The world (read-only), for diagnostics.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The robot's handles and frames.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The box's collider.
+    pub fn box_collider(&self) -> ColliderHandle {
+        self.box_collider
+    }
+}
+
+/// The pelvis pose: (−0.1, 0, 0.755), identity rotation (`tasks.md` §4.5).
+pub fn pelvis_pose() -> Pose {
+    Pose::from_translation(PELVIS_POSITION.into())
+}
+
+/// `left_tcp_link` in the left elbow-roll body.
+pub fn left_tcp_in_elbow_roll() -> Pose {
+    Pose::from_translation(LEFT_TCP_IN_ELBOW_ROLL.into())
+}
+
+/// `right_tcp_link` in the right elbow-roll body.
+pub fn right_tcp_in_elbow_roll() -> Pose {
+    Pose::from_translation(RIGHT_TCP_IN_ELBOW_ROLL.into())
+}
+
+/// The left and right TCP poses for joint positions `q` (action order), by forward kinematics on
+/// `robot`'s joint frames (no world needed).
+pub fn tcp_poses_at(robot: &Robot, q: &[f32]) -> [Pose; 2] {
+    let poses = robot.link_poses(pelvis_pose(), q);
+    let at = |name: &str| poses[robot.links().iter().position(|l| l.name == name).expect("elbow-roll link")];
+    [at("left_elbow_roll_link") * left_tcp_in_elbow_roll(), at("right_elbow_roll_link") * right_tcp_in_elbow_roll()]
+}
