@@ -393,14 +393,17 @@ pub struct LearnerConfig {
     #[serde(default)]
     pub adam: AdamConfig,
     /// Threads of the learner: 2 runs the critic's half of every step on a second core (each
-    /// network's working set then fits one core's L2); 1 runs everything on the caller's thread.
+    /// network's working set then fits one core's L2), which halves the update when a core is free
+    /// (`cargo bench -p learner-proc`); 1 runs everything on the caller's thread. The default is 1
+    /// because on a 2-core machine the pipeline's other core belongs to sim-proc and eval-proc: measured
+    /// with `streamrl bench pipeline`, 2 threads made the three-process stream slower, not faster.
     /// Results are bit-identical either way.
     #[serde(default = "d_threads")]
     pub threads: usize,
 }
 
 fn d_threads() -> usize {
-    2
+    1
 }
 
 fn d_hidden() -> usize {
@@ -623,7 +626,10 @@ pub struct PipelineConfig {
     /// Waiting strategy.
     #[serde(default = "d_wait")]
     pub wait: WaitMode,
-    /// Spin budget before blocking, in µs.
+    /// Spin budget before blocking, in µs. It should cover the peer's turn (a sim step or an update,
+    /// ≈ 200–300 µs here): a wait that ends in a block costs a vCPU wake-up (≈ 30–75 µs on these VMs),
+    /// which made the three-process stream 0.64× in-process with 50 µs and 1.02× with 1000 µs
+    /// (`streamrl bench pipeline`). An idle pipeline still sleeps after this budget.
     #[serde(default = "d_spin_us")]
     pub spin_us: u32,
 }
@@ -631,7 +637,7 @@ fn d_wait() -> WaitMode {
     WaitMode::SpinThenBlock
 }
 fn d_spin_us() -> u32 {
-    50
+    1000
 }
 impl Default for PipelineConfig {
     fn default() -> Self {

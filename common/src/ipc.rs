@@ -459,12 +459,19 @@ fn wait_for<S>(
     timeout: Option<Duration>,
 ) -> Result<S, IpcError> {
     let t0 = Instant::now();
+    let mut spins = 0u32;
     loop {
         if let Some(s) = try_receive()? {
             if !matches!(waiter.mode, WaitMode::Spin) {
                 listener.try_wait(|_| {}).map_err(iox("drain listener"))?;
             }
             return Ok(s);
+        }
+        spins = spins.wrapping_add(1);
+        if spins.is_multiple_of(32) {
+            // A spinning waiter must not starve other work of the run (eval-proc, the peer): offer the
+            // core to anything runnable; this returns at once when nothing else wants it.
+            std::thread::yield_now();
         }
         if stop.load(Ordering::Relaxed) {
             return Err(IpcError::Interrupted);

@@ -2,6 +2,8 @@
 //!
 //! Math (`nn`) knows nothing of IPC; the IPC helpers (`ipc`) know nothing of physics.
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod ipc;
 pub mod nn;

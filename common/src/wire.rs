@@ -321,6 +321,12 @@ impl SnapshotHeader {
     }
 }
 
+/// Length of a snapshot payload: the actor's flat parameters, followed, when observation normalisation
+/// is on, by its statistics (`obs_dim` means, then `obs_dim` inverse standard deviations).
+pub fn snapshot_len(actor_params: usize, obs_dim: usize, normalize_obs: bool) -> usize {
+    actor_params + if normalize_obs { 2 * obs_dim } else { 0 }
+}
+
 /// eval-proc → learner-proc and supervisor: the result of evaluating one snapshot.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend, PartialEq)]

@@ -1,1 +1,76 @@
-fn main() {}
+//! eval-proc: evaluates every actor snapshot the learner publishes on its own world(s), never blocking
+//! the stream, and appends each result to `eval.csv` (flushed per row) and publishes an `EvalReport`.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use common::config::RunConfig;
+use common::ipc::{self, Qos, REPORT_BUFFER, SnapshotInbox, names};
+use common::process::{ProcArgs, init_logging};
+use common::records::{EvalCsv, Latency};
+use common::wire::{EvalReport, WireError};
+use eval_proc::Evaluator;
+
+fn main() -> ExitCode {
+    init_logging();
+    match run(ProcArgs::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            tracing::error!("eval-proc: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
+    ipc::die_with_parent();
+    let stop = ipc::termination_flag();
+    let cfg = RunConfig::load(&args.config_path())?;
+    let mut evaluator = Evaluator::new(&cfg)?;
+    let arch = evaluator.arch();
+    let expected = cfg.eval.eval_steps(cfg.steps);
+    let mut csv = EvalCsv::create(&args.run_dir.join("eval.csv"))?;
+    let node = args.namespace().node("eval-proc")?;
+    let qos = Qos { snapshot_len: evaluator.payload_len(), snapshot_queue: cfg.eval.queue };
+    let snapshots = SnapshotInbox::open(&node, &qos)?;
+    let reports = ipc::outbox::<EvalReport>(&node, names::EVAL_REPORT, REPORT_BUFFER, true)?;
+    let mut params = vec![0.0f32; evaluator.payload_len()];
+    let mut latency = Latency::new();
+    tracing::info!("eval-proc: expecting {} snapshots of architecture {:#018x}", expected.len(), arch.id());
+
+    for (i, &step) in expected.iter().enumerate() {
+        let sample = match snapshots.receive_wait(&stop, None) {
+            Ok(s) => s,
+            Err(ipc::IpcError::Interrupted) => {
+                tracing::warn!("eval-proc: interrupted after {i} of {} evaluations", expected.len());
+                return Ok(ExitCode::from(130));
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let header = *sample.user_header();
+        header.validate(arch.id(), params.len(), sample.payload().len())?;
+        if header.index != i as u64 || header.step != step {
+            let e = WireError::Dimension { message: "Snapshot", field: "step", got: header.step, expected: step };
+            return Err(anyhow::Error::new(e).context(format!("snapshot index {} (expected {i})", header.index)));
+        }
+        params.copy_from_slice(sample.payload());
+        drop(sample);
+        let report = evaluator
+            .evaluate(&params, header.step, header.index)
+            .with_context(|| format!("evaluating step {step}"))?;
+        latency.record("evaluate", Duration::from_secs_f32(report.wall_seconds));
+        csv.append(&report)?;
+        reports.send_with(report, |_| {})?;
+        tracing::info!(
+            "eval-proc: step {} success {:.3} return {:.2} ({:.1}s)",
+            report.step,
+            report.success_rate,
+            report.mean_return,
+            report.wall_seconds
+        );
+    }
+    latency.write(&args.run_dir, "eval")?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -10,6 +10,8 @@
 //! * [`stream`]: the lockstep stream bookkeeping around the learner (shared by the binary and the
 //!   in-process runner).
 
+#![warn(missing_docs)]
+
 pub mod adam_td0;
 pub mod adaptive_obgd;
 pub mod cbp;

@@ -365,6 +365,16 @@ impl StreamLearner {
         self.steps
     }
 
+    /// With observation normalisation on (spec §2.3), its current statistics as `(mean, 1/√(var + ε))`
+    /// per observation dimension, so a frozen copy of the policy (eval-proc) sees what the learner sees.
+    pub fn obs_normalization(&self) -> Option<(Vec<f32>, Vec<f32>)> {
+        self.obs_norm.as_ref().map(|n| {
+            let mean = n.stats.mean.iter().map(|&m| m as f32).collect();
+            let inv_std = n.stats.var.iter().map(|&v| (1.0 / (v + n.eps).sqrt()) as f32).collect();
+            (mean, inv_std)
+        })
+    }
+
     /// Test hook, a test of the learning tests: from now on the policy steps on `−δ` (its advantage
     /// estimate flipped; the critic is untouched), which must make learning fail. Never used outside tests.
     #[doc(hidden)]

@@ -24,13 +24,25 @@ pub enum Net {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TensorRole {
     /// Weight `[out, in]` of linear layer `layer` (0-based; the last layer is the head).
-    Weight { layer: usize },
+    Weight {
+        /// Linear layer index.
+        layer: usize,
+    },
     /// Bias `[out]` of linear layer `layer`.
-    Bias { layer: usize },
+    Bias {
+        /// Linear layer index.
+        layer: usize,
+    },
     /// LayerNorm gain `[H]` after hidden linear layer `layer`.
-    LnWeight { layer: usize },
+    LnWeight {
+        /// Hidden layer index.
+        layer: usize,
+    },
     /// LayerNorm shift `[H]` after hidden linear layer `layer`.
-    LnBias { layer: usize },
+    LnBias {
+        /// Hidden layer index.
+        layer: usize,
+    },
     /// The actor's state-independent log standard deviation `[act]`.
     LogStd,
 }

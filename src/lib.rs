@@ -1,0 +1,9 @@
+//! The `streamrl` supervisor: prepares run directories, runs the three-process pipeline (or the same
+//! libraries in one process), watches and stops it, and benchmarks it.
+
+#![warn(missing_docs)]
+
+pub mod bench;
+pub mod in_process;
+pub mod run_dir;
+pub mod supervisor;

@@ -1,0 +1,107 @@
+//! A run directory, `<out>/<experiment>/<seed>/`: the resolved config, results, logs and a lock so two
+//! runs never write into the same directory.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use common::config::RunConfig;
+
+/// A prepared run: its resolved config and directory.
+pub struct RunDir {
+    /// Resolved config (overrides applied), as saved in `config.toml`.
+    pub cfg: RunConfig,
+    /// The directory.
+    pub dir: PathBuf,
+    /// Held for the life of the run (an exclusive file lock on `run.lock`).
+    _lock: File,
+}
+
+/// Overrides from the command line.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// `--seed`.
+    pub seed: Option<u64>,
+    /// `--steps`.
+    pub steps: Option<u64>,
+}
+
+impl RunDir {
+    /// Load `config`, apply `overrides`, create `<out>/<experiment>/<seed>/`, lock it and save the
+    /// resolved config there.
+    pub fn prepare(config: &Path, overrides: &Overrides, out: &Path) -> anyhow::Result<Self> {
+        let mut cfg = RunConfig::load(config)?;
+        if let Some(seed) = overrides.seed {
+            cfg.seed = seed;
+        }
+        if let Some(steps) = overrides.steps {
+            cfg.steps = steps;
+        }
+        cfg.validate(config)?;
+        Self::create(cfg, out)
+    }
+
+    /// Create the directory of an already resolved config.
+    pub fn create(cfg: RunConfig, out: &Path) -> anyhow::Result<Self> {
+        if let Some(p) = &cfg.learner.pretrained
+            && !p.exists()
+        {
+            bail!(
+                "learner.pretrained: checkpoint {} does not exist (paths are relative to the directory streamrl runs in)",
+                p.display()
+            );
+        }
+        let dir = out.join(&cfg.experiment).join(cfg.seed.to_string());
+        std::fs::create_dir_all(dir.join("logs"))
+            .with_context(|| format!("creating run directory {}", dir.display()))?;
+        let lock_path = dir.join("run.lock");
+        let lock = File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
+        if lock.try_lock().is_err() {
+            bail!("{} is in use by another streamrl run", dir.display());
+        }
+        let mut f = File::create(dir.join("config.toml"))?;
+        writeln!(f, "# Resolved config of this run (every default filled in); streamrl wrote it.")?;
+        f.write_all(cfg.to_toml().as_bytes())?;
+        f.sync_all()?;
+        Ok(Self { cfg, dir, _lock: lock })
+    }
+
+    /// Path of the saved config.
+    pub fn config_path(&self) -> PathBuf {
+        self.dir.join("config.toml")
+    }
+}
+
+/// What a finished run reports (also written to `<run-dir>/run.json`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunSummary {
+    /// "complete", "interrupted" or "failed".
+    pub status: String,
+    /// Stream updates done.
+    pub steps: u64,
+    /// Wall time of the whole run in seconds.
+    pub wall_seconds: f64,
+    /// Stream throughput over the learner's main loop.
+    pub steps_per_second: f64,
+    /// Last evaluation's success rate, if any.
+    pub last_success_rate: Option<f32>,
+    /// "in-process" or "three-process".
+    pub mode: String,
+}
+
+impl RunSummary {
+    /// Write `run.json`.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        let path = dir.join("run.json");
+        std::fs::write(&path, serde_json::to_string_pretty(self)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))
+    }
+}
+
+/// The last success rate in an `eval.csv`, if it has rows.
+pub fn last_success_rate(eval_csv: &Path) -> Option<f32> {
+    let text = std::fs::read_to_string(eval_csv).ok()?;
+    let last = text.lines().skip(1).filter(|l| !l.is_empty()).last()?;
+    last.split(',').nth(2)?.parse().ok()
+}

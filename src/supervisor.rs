@@ -1,0 +1,318 @@
+//! Start, watch and stop the three processes of a run.
+//!
+//! The supervisor cleans the run's iceoryx2 namespace of any earlier killed run, opens its own
+//! subscribers (progress and eval reports), spawns sim-proc, learner-proc and eval-proc (found next to
+//! its own executable) in their own process group with logs in `<run-dir>/logs/`, and polls them every
+//! 20 ms: a child that dies makes it stop the others, remove the namespace and fail naming the child;
+//! Ctrl-C is forwarded as SIGTERM, a clean shutdown that flushes results.
+
+use std::io::IsTerminal;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use common::ipc::{self, Namespace, REPORT_BUFFER, names};
+use common::records::StreamTiming;
+use common::wire::{EvalReport, Phase, Status};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::run_dir::{RunDir, RunSummary, last_success_rate};
+
+/// The three process binaries, in start order.
+pub const PROCESSES: [&str; 3] = ["eval-proc", "learner-proc", "sim-proc"];
+
+/// How to run the processes.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// Busy-poll (`--spin`).
+    pub spin: bool,
+    /// Show a progress bar / progress lines.
+    pub progress: bool,
+    /// Directory holding the process binaries (default: next to the current executable).
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// Why a run ended badly.
+#[derive(Debug, thiserror::Error)]
+pub enum RunFailure {
+    /// A child process exited with an error or was killed.
+    #[error("{name} died ({status}); the other processes were stopped. Last lines of {log}:\n{tail}")]
+    ChildDied {
+        /// Process name.
+        name: &'static str,
+        /// How it ended.
+        status: String,
+        /// Its log file.
+        log: String,
+        /// The log's last lines.
+        tail: String,
+    },
+    /// Ctrl-C / SIGTERM.
+    #[error("interrupted; all processes stopped and results flushed")]
+    Interrupted,
+}
+
+/// Directory of the process binaries.
+pub fn bin_dir(opts: &Options) -> anyhow::Result<PathBuf> {
+    if let Some(d) = &opts.bin_dir {
+        return Ok(d.clone());
+    }
+    let exe = std::env::current_exe().context("locating the streamrl executable")?;
+    let dir = exe.parent().context("executable has no directory")?.to_path_buf();
+    // `cargo test` runs test binaries from target/<profile>/deps; the process binaries sit one level up.
+    if dir.ends_with("deps") && !dir.join("sim-proc").exists() {
+        return Ok(dir.parent().unwrap_or(&dir).to_path_buf());
+    }
+    Ok(dir)
+}
+
+struct Proc {
+    name: &'static str,
+    child: Child,
+    log: PathBuf,
+    exit: Option<ExitStatus>,
+}
+
+fn describe(status: ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(9)) => "killed by signal 9 (SIGKILL)".to_string(),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "unknown exit".to_string(),
+    }
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+fn signal(p: &Proc, sig: i32) {
+    // SAFETY: kill(2) on a pid we spawned and have not reaped yet.
+    unsafe {
+        libc::kill(p.child.id() as i32, sig);
+    }
+}
+
+/// Stop every live child: SIGTERM, then SIGKILL after `grace`; reap them all.
+fn stop_all(procs: &mut [Proc], grace: Duration) {
+    for p in procs.iter().filter(|p| p.exit.is_none()) {
+        signal(p, libc::SIGTERM);
+    }
+    let t0 = Instant::now();
+    loop {
+        let mut alive = false;
+        for p in procs.iter_mut().filter(|p| p.exit.is_none()) {
+            match p.child.try_wait() {
+                Ok(Some(s)) => p.exit = Some(s),
+                _ => alive = true,
+            }
+        }
+        if !alive {
+            return;
+        }
+        if t0.elapsed() > grace {
+            for p in procs.iter_mut().filter(|p| p.exit.is_none()) {
+                let _ = p.child.kill();
+                p.exit = p.child.wait().ok();
+            }
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Progress display: a bar on a terminal, a line every 10 s otherwise.
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    total: u64,
+    t0: Instant,
+    last_line: Instant,
+    step: u64,
+    phase: Phase,
+    success: Option<f32>,
+    enabled: bool,
+}
+
+impl Progress {
+    /// A display for `total` steps.
+    pub fn new(total: u64, enabled: bool, label: &str) -> Self {
+        let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} {per_sec} eta {eta} {msg}",
+                )
+                .expect("valid template"),
+            );
+            b.set_prefix(label.to_string());
+            b
+        });
+        Self {
+            bar,
+            total,
+            t0: Instant::now(),
+            last_line: Instant::now(),
+            step: 0,
+            phase: Phase::WarmStart,
+            success: None,
+            enabled,
+        }
+    }
+
+    fn message(&self) -> String {
+        match self.success {
+            Some(s) => format!("{} | last success {:.2}", self.phase.name(), s),
+            None => self.phase.name().to_string(),
+        }
+    }
+
+    /// Latest update count and phase.
+    pub fn step(&mut self, step: u64, phase: Phase) {
+        self.step = step;
+        self.phase = phase;
+        self.show();
+    }
+
+    /// Latest evaluation.
+    pub fn eval(&mut self, r: &EvalReport) {
+        self.success = Some(r.success_rate);
+        self.show();
+    }
+
+    fn show(&mut self) {
+        if !self.enabled {
+            return;
+        }
+        if let Some(b) = &self.bar {
+            b.set_position(self.step);
+            b.set_message(self.message());
+        } else if self.last_line.elapsed() > Duration::from_secs(10) {
+            self.last_line = Instant::now();
+            let rate = self.step as f64 / self.t0.elapsed().as_secs_f64().max(1e-9);
+            eprintln!("streamrl: step {}/{} ({rate:.0} steps/s) {}", self.step, self.total, self.message());
+        }
+    }
+
+    /// Remove the bar.
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// Run the three processes of `run` to completion.
+pub fn run(run: &RunDir, opts: &Options) -> anyhow::Result<RunSummary> {
+    let t0 = Instant::now();
+    let stop = ipc::termination_flag();
+    let ns = Namespace::for_run_dir(&run.dir);
+    let removed = ns.remove_all()?;
+    if removed > 0 {
+        tracing::warn!("removed {removed} leftover iceoryx2 files of an earlier run of {}", run.dir.display());
+    }
+    let bins = bin_dir(opts)?;
+    for name in PROCESSES {
+        let p = bins.join(name);
+        if !p.exists() {
+            bail!("process binary {} not found (build the workspace: cargo build --release)", p.display());
+        }
+    }
+    let result = supervise(run, opts, &ns, &bins, &stop);
+    // Whatever happened, no shared memory of this run stays behind.
+    ns.remove_all()?;
+    let status = match &result {
+        Ok(()) => "complete",
+        Err(e) if matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)) => "interrupted",
+        Err(_) => "failed",
+    };
+    let timing = StreamTiming::read(&run.dir);
+    let summary = RunSummary {
+        status: status.into(),
+        steps: timing.map_or(0, |t| t.steps),
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        steps_per_second: timing.map_or(0.0, |t| t.steps_per_second()),
+        last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
+        mode: "three-process".into(),
+    };
+    summary.write(&run.dir)?;
+    result.map(|()| summary)
+}
+
+fn supervise(
+    run: &RunDir,
+    opts: &Options,
+    ns: &Namespace,
+    bins: &Path,
+    stop: &std::sync::atomic::AtomicBool,
+) -> anyhow::Result<()> {
+    let node = ns.node("supervisor")?;
+    let status = ipc::inbox::<Status>(&node, names::STATUS, REPORT_BUFFER)?;
+    let reports = ipc::inbox::<EvalReport>(&node, names::EVAL_REPORT, REPORT_BUFFER)?;
+    let mut procs = Vec::new();
+    for name in PROCESSES {
+        let log = run.dir.join("logs").join(format!("{name}.log"));
+        let file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let mut cmd = Command::new(bins.join(name));
+        cmd.arg("--run-dir").arg(&run.dir).arg("--namespace").arg(&ns.id);
+        if opts.spin {
+            cmd.arg("--spin");
+        }
+        cmd.stdin(Stdio::null()).stdout(file.try_clone()?).stderr(file).process_group(0);
+        let child = match cmd.spawn() {
+            Ok(c) => c,
+            Err(e) => {
+                stop_all(&mut procs, Duration::from_secs(3));
+                return Err(e).with_context(|| format!("starting {name}"));
+            }
+        };
+        procs.push(Proc { name, child, log, exit: None });
+    }
+    let mut progress = Progress::new(run.cfg.steps, opts.progress, &run.cfg.experiment);
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            stop_all(&mut procs, Duration::from_secs(10));
+            progress.finish();
+            return Err(RunFailure::Interrupted.into());
+        }
+        while let Some(s) = status.try_receive()? {
+            progress.step(s.step, Phase::from_u32(s.phase));
+        }
+        while let Some(r) = reports.try_receive()? {
+            progress.eval(&r);
+        }
+        let mut running = 0;
+        for i in 0..procs.len() {
+            if procs[i].exit.is_some() {
+                continue;
+            }
+            match procs[i].child.try_wait()? {
+                None => running += 1,
+                Some(s) => {
+                    procs[i].exit = Some(s);
+                    if !s.success() {
+                        stop_all(&mut procs, Duration::from_secs(3));
+                        progress.finish();
+                        let p = &procs[i];
+                        return Err(RunFailure::ChildDied {
+                            name: p.name,
+                            status: describe(s),
+                            log: p.log.display().to_string(),
+                            tail: tail(&p.log, 8),
+                        }
+                        .into());
+                    }
+                }
+            }
+        }
+        if running == 0 {
+            progress.finish();
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}

@@ -1,0 +1,383 @@
+//! End-to-end tests of the pipeline: they spawn the real `streamrl`, `sim-proc`, `learner-proc` and
+//! `eval-proc` binaries, talking over real iceoryx2 shared memory, on the real rapier world.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::Once;
+use std::time::{Duration, Instant};
+
+use common::ipc::Namespace;
+
+fn streamrl() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_streamrl"))
+}
+
+/// The process binaries live next to `streamrl`. `cargo test` builds them only as test harnesses, so
+/// build (or bring up to date) the real executables once per test run; a no-op when they are current.
+fn ensure_process_binaries() {
+    static BUILD: Once = Once::new();
+    BUILD.call_once(|| {
+        let dir = streamrl().parent().unwrap().to_path_buf();
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["build", "-p", "sim-proc", "-p", "learner-proc", "-p", "eval-proc", "--bins"]);
+        cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
+        if dir.ends_with("release") {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("running cargo build");
+        assert!(status.success(), "building the process binaries failed");
+    });
+}
+
+fn bin(name: &str) -> PathBuf {
+    ensure_process_binaries();
+    streamrl().parent().unwrap().join(name)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("streamrl-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A short quadruped run: a broken leg from step 1500, evaluations every 1000 steps.
+fn short_config(dir: &Path, name: &str, steps: u64, overlap: bool, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"
+experiment = "{name}"
+seed = 3
+steps = {steps}
+
+[task]
+name = "quadruped-reach"
+
+[scenario]
+preset = "broken-leg"
+start = 1500
+
+[learner]
+method = "adaptive-obgd"
+{extra}
+
+[eval]
+every = 1000
+episodes = 3
+
+[pipeline]
+overlap = {overlap}
+"#
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run_streamrl(args: &[&str]) -> Output {
+    ensure_process_binaries();
+    Command::new(streamrl()).args(args).stdin(Stdio::null()).output().expect("running streamrl")
+}
+
+fn deterministic_columns(eval_csv: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(eval_csv).unwrap_or_else(|e| panic!("{}: {e}", eval_csv.display()));
+    // Every column but the trailing wall time.
+    text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+}
+
+fn no_leftovers(run_dir: &Path) {
+    let files = Namespace::for_run_dir(run_dir).leftover_files();
+    assert!(files.is_empty(), "iceoryx2 files left behind: {files:?}");
+    let procs = processes_mentioning(run_dir);
+    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+}
+
+/// PIDs whose command line mentions `needle` (the children get `--run-dir <dir>`).
+fn processes_mentioning(needle: &Path) -> Vec<u32> {
+    let needle = needle.to_string_lossy().into_owned();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if pid == std::process::id() {
+            continue;
+        }
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if cmd.contains(&needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+#[test]
+fn three_process_and_in_process_runs_are_identical() {
+    let dir = scratch("identical");
+    let out3 = dir.join("three");
+    let out1 = dir.join("one");
+    let cfg = short_config(&dir, "same", 4000, false, "");
+    let cfg_s = cfg.to_str().unwrap();
+
+    let r = run_streamrl(&["run", cfg_s, "--out", out3.to_str().unwrap(), "--quiet"]);
+    assert!(r.status.success(), "three-process run failed: {}", String::from_utf8_lossy(&r.stderr));
+    let r = run_streamrl(&["run", cfg_s, "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);
+    assert!(r.status.success(), "in-process run failed: {}", String::from_utf8_lossy(&r.stderr));
+
+    let (d3, d1) = (out3.join("same/3"), out1.join("same/3"));
+    let eval3 = deterministic_columns(&d3.join("eval.csv"));
+    // Every expected evaluation row: steps 0, 1000, ..., 4000, the broken leg active from 2000 on.
+    let steps: Vec<&str> = eval3.iter().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(steps, ["0", "1000", "2000", "3000", "4000"]);
+    let phases: Vec<&str> = eval3.iter().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    assert_eq!(phases, ["warm-start", "warm-start", "adaptation", "adaptation", "adaptation"]);
+    assert_eq!(eval3, deterministic_columns(&d1.join("eval.csv")), "eval.csv differs between modes");
+    let ep3 = std::fs::read(d3.join("episodes.csv")).unwrap();
+    assert!(ep3.len() > 100, "episodes.csv is nearly empty");
+    assert_eq!(ep3, std::fs::read(d1.join("episodes.csv")).unwrap(), "episodes.csv differs between modes");
+    let w3 = std::fs::read(d3.join("final.safetensors")).unwrap();
+    assert_eq!(w3, std::fs::read(d1.join("final.safetensors")).unwrap(), "final weights differ between modes");
+    for f in ["config.toml", "run.json", "stream.json", "latency-sim.csv", "latency-learner.csv", "latency-eval.csv"] {
+        assert!(d3.join(f).exists(), "{f} missing from the run directory");
+    }
+    no_leftovers(&d3);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn normalised_observations_reach_eval_identically() {
+    // With `normalize_obs`, snapshots carry the normaliser's statistics; both modes must agree.
+    let dir = scratch("norm");
+    let cfg = short_config(&dir, "norm", 2500, false, "normalize_obs = true\nscale_reward = true");
+    let cfg_s = cfg.to_str().unwrap();
+    let (out3, out1) = (dir.join("three"), dir.join("one"));
+    let r = run_streamrl(&["run", cfg_s, "--out", out3.to_str().unwrap(), "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = run_streamrl(&["run", cfg_s, "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let (d3, d1) = (out3.join("norm/3"), out1.join("norm/3"));
+    assert_eq!(deterministic_columns(&d3.join("eval.csv")), deterministic_columns(&d1.join("eval.csv")));
+    assert_eq!(
+        std::fs::read(d3.join("final.safetensors")).unwrap(),
+        std::fs::read(d1.join("final.safetensors")).unwrap()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn overlapped_mode_matches_in_process_overlapped() {
+    let dir = scratch("overlap");
+    let cfg = short_config(&dir, "ov", 2500, true, "");
+    let cfg_s = cfg.to_str().unwrap();
+    let (out3, out1) = (dir.join("three"), dir.join("one"));
+    let r = run_streamrl(&["run", cfg_s, "--out", out3.to_str().unwrap(), "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = run_streamrl(&["run", cfg_s, "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let (d3, d1) = (out3.join("ov/3"), out1.join("ov/3"));
+    assert_eq!(deterministic_columns(&d3.join("eval.csv")), deterministic_columns(&d1.join("eval.csv")));
+    assert_eq!(
+        std::fs::read(d3.join("final.safetensors")).unwrap(),
+        std::fs::read(d1.join("final.safetensors")).unwrap()
+    );
+    // The one-step policy lag makes overlapped learning differ from lockstep learning.
+    let lock = short_config(&dir, "lock", 2500, false, "");
+    let r = run_streamrl(&["run", lock.to_str().unwrap(), "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);
+    assert!(r.status.success());
+    assert_ne!(
+        std::fs::read(out1.join("lock/3/final.safetensors")).unwrap(),
+        std::fs::read(d1.join("final.safetensors")).unwrap(),
+        "overlapped mode should learn with a one-step policy lag"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Start a long run, SIGKILL `victim` after it is up, and check the supervisor's reaction.
+fn kill_child(victim: &str) {
+    let dir = scratch(&format!("kill-{victim}"));
+    let cfg = short_config(&dir, "kill", 5_000_000, false, "");
+    let out = dir.join("runs");
+    ensure_process_binaries();
+    let mut sup = Command::new(streamrl())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_dir = out.join("kill/3");
+    let victim_bin = bin(victim);
+    // Wait until the stream is flowing (episodes being written), then find the victim's pid.
+    let t0 = Instant::now();
+    let pid = loop {
+        assert!(t0.elapsed() < Duration::from_secs(60), "run did not start");
+        let flowing =
+            std::fs::read_to_string(run_dir.join("episodes.csv")).map(|t| t.lines().count() > 2).unwrap_or(false);
+        let pid = processes_mentioning(&run_dir)
+            .into_iter()
+            .find(|pid| std::fs::read_link(format!("/proc/{pid}/exe")).map(|p| p == victim_bin).unwrap_or(false));
+        if let (true, Some(pid)) = (flowing, pid) {
+            break pid;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // SAFETY: sending SIGKILL to a child process of this test's run.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    let killed_at = Instant::now();
+    let status = loop {
+        if let Some(s) = sup.try_wait().unwrap() {
+            break s;
+        }
+        assert!(killed_at.elapsed() < Duration::from_secs(2), "supervisor still running 2 s after {victim} was killed");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let output = sup.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!status.success(), "supervisor exited successfully after {victim} was killed");
+    assert!(
+        stderr.contains(&format!("{victim} died")) && stderr.contains("SIGKILL"),
+        "stderr does not name {victim}: {stderr}"
+    );
+    no_leftovers(&run_dir);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn killing_sim_proc_stops_the_run() {
+    kill_child("sim-proc");
+}
+
+#[test]
+fn killing_learner_proc_stops_the_run() {
+    kill_child("learner-proc");
+}
+
+#[test]
+fn killing_eval_proc_stops_the_run() {
+    kill_child("eval-proc");
+}
+
+#[test]
+fn interrupt_is_a_clean_shutdown() {
+    let dir = scratch("interrupt");
+    let cfg = short_config(&dir, "int", 5_000_000, false, "");
+    let out = dir.join("runs");
+    ensure_process_binaries();
+    let sup = Command::new(streamrl())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_dir = out.join("int/3");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() < 3).unwrap_or(true) {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no evaluations written");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // SAFETY: SIGINT to our own child, as Ctrl-C would.
+    unsafe { libc::kill(sup.id() as i32, libc::SIGINT) };
+    let output = sup.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(130), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(run_dir.join("interrupted.safetensors").exists(), "learner did not save on shutdown");
+    let summary = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
+    assert!(summary.contains("\"interrupted\""), "{summary}");
+    no_leftovers(&run_dir);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Start the three binaries by hand (no supervisor) and return the outputs once the learner or eval-proc
+/// has exited; the rest are killed.
+fn run_by_hand(dir: &Path, sim_args: &[&str], eval_config: Option<&Path>) -> (Output, Output) {
+    let cfg = short_config(dir, "hand", 100_000, false, "");
+    let run_dir = dir.join("run");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let ns = format!("srltest{}{}", std::process::id(), sim_args.len());
+    let spawn = |name: &str, config: &Path, extra: &[&str]| {
+        Command::new(bin(name))
+            .args(["--run-dir", run_dir.to_str().unwrap(), "--namespace", &ns, "--config", config.to_str().unwrap()])
+            .args(extra)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut eval = spawn("eval-proc", eval_config.unwrap_or(&cfg), &[]);
+    let mut learner = spawn("learner-proc", &cfg, &[]);
+    let mut sim = spawn("sim-proc", &cfg, sim_args);
+    let t0 = Instant::now();
+    while learner.try_wait().unwrap().is_none() && eval.try_wait().unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "neither learner nor eval refused");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    for c in [&mut eval, &mut learner, &mut sim] {
+        let _ = c.kill();
+    }
+    let _ = sim.wait();
+    let _ = Namespace::named(&ns).remove_all();
+    (learner.wait_with_output().unwrap(), eval.wait_with_output().unwrap())
+}
+
+#[test]
+fn a_peer_with_another_protocol_version_is_refused() {
+    let dir = scratch("protocol");
+    let (learner, _) = run_by_hand(&dir, &["--protocol-version", "99"], None);
+    let err = String::from_utf8_lossy(&learner.stderr);
+    assert!(!learner.status.success());
+    assert!(err.contains("protocol version mismatch") && err.contains("v99") && err.contains("v1"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_peer_with_another_architecture_is_refused() {
+    let dir = scratch("arch");
+    let other = short_config(&dir, "other", 100_000, false, "hidden = 128");
+    let (_, eval) = run_by_hand(&dir, &[], Some(&other));
+    let err = String::from_utf8_lossy(&eval.stderr);
+    assert!(!eval.status.success());
+    assert!(err.contains("architecture id mismatch"), "{err}");
+    let ids: Vec<String> = [256usize, 128]
+        .iter()
+        .map(|h| {
+            let a = common::nn::Arch { obs_dim: 35, act_dim: 12, hidden: *h, hidden_layers: 3, layer_norm: false };
+            format!("{:#018x}", a.id())
+        })
+        .collect();
+    assert!(ids.iter().all(|id| err.contains(id)), "error should name both ids {ids:?}: {err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_config_names_file_and_field() {
+    let dir = scratch("badcfg");
+    let cfg = short_config(&dir, "bad", 1000, false, "kappa_policy = -3.0");
+    let r = run_streamrl(&["run", cfg.to_str().unwrap(), "--out", dir.join("runs").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success());
+    assert!(err.contains("bad.toml") && err.contains("learner.kappa_policy") && err.contains("positive"), "{err}");
+    let cfg = short_config(&dir, "typo", 1000, false, "kapa_policy = 3.0");
+    let r = run_streamrl(&["run", cfg.to_str().unwrap(), "--out", dir.join("runs").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success());
+    assert!(err.contains("typo.toml") && err.contains("kapa_policy"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn every_shipped_config_loads() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let mut n = 0;
+    let mut stack = vec![root];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "toml") {
+                common::config::RunConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+    }
+    assert!(n >= 16, "expected the quickstart and the 15 Table 1 configs, found {n}");
+}
