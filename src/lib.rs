@@ -4,6 +4,11 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod evaluate;
 pub mod in_process;
+pub mod metrics;
+pub mod pretrain;
+pub mod report;
 pub mod run_dir;
 pub mod supervisor;
+pub mod sweep;

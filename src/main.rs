@@ -1,4 +1,4 @@
-//! `streamrl`: run, watch and benchmark the streaming-RL pipeline.
+//! `streamrl`: run, watch and benchmark the streaming-RL pipeline; sweep, evaluate and report.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -39,6 +39,63 @@ enum Cmd {
         /// No progress display.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Run a sweep file: configs × scenarios × seeds, N at a time; complete runs are skipped.
+    Sweep {
+        /// The sweep file (TOML), e.g. configs/sweeps/quadruped-table1.toml.
+        sweep: PathBuf,
+        /// Runs at a time (default: the file's `jobs`, else 1; each run uses about two cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Results root (default: the file's `out`, else runs/<sweep file name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Rerun complete runs whose saved config differs from the sweep's (otherwise an error).
+        #[arg(long)]
+        rerun_changed: bool,
+        /// Print every run and its state; run nothing.
+        #[arg(long)]
+        dry_run: bool,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Tables 1 and 2 (Markdown, CSV) and learning curves (PNG, SVG) of a sweep's runs.
+    Report {
+        /// The sweep's results root, e.g. runs/quadruped-table1.
+        dir: PathBuf,
+        /// Where to write the report (default: the results root).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Adaptation window M1: after-start (the changed world's evaluations) or seed-script (SEED's rule).
+        #[arg(long, default_value = "after-start", value_parser = ["after-start", "seed-script"])]
+        window: String,
+    },
+    /// Evaluate a config's starting policy (its checkpoint, or a fresh network) once in the scenario's
+    /// changed world, without learning: the "Pretrained Policy" rows.
+    Evaluate {
+        /// The experiment config (TOML).
+        config: PathBuf,
+        /// Override the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Results root; the run goes to <out>/<experiment>-pretrained/<seed>/ (-fresh without a checkpoint).
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+    },
+    /// Pretrain a policy with batch PPO on the unchanged task (resumable: rerun the same command).
+    Pretrain {
+        /// The pretraining config, e.g. configs/pretrain/quadruped-reach.toml.
+        config: PathBuf,
+        /// LayerNorm networks (writes `<output>-ln`).
+        #[arg(long)]
+        ln: bool,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+        /// Stop after this many iterations of this session, as if interrupted (tests).
+        #[arg(long, hide = true)]
+        stop_after: Option<u64>,
     },
     /// Benchmarks (ratios against a baseline measured in the same command).
     Bench {
@@ -120,6 +177,66 @@ fn real_main() -> anyhow::Result<()> {
                 summary.steps_per_second,
                 summary.last_success_rate.map_or("-".into(), |s| format!("{s:.3}")),
                 run.dir.display()
+            );
+            Ok(())
+        }
+        Cmd::Sweep { sweep: path, jobs, out, rerun_changed, dry_run, quiet } => {
+            let file = streamrl::sweep::SweepFile::load(&path)?;
+            let out = file.out_dir(&path, out.as_deref());
+            let jobs_list = streamrl::sweep::plan(&file, &path, &out)?;
+            let opts = streamrl::sweep::SweepOptions {
+                jobs: jobs.or(file.jobs).unwrap_or(1).max(1),
+                progress: !quiet,
+                rerun_changed,
+                dry_run,
+                bin_dir: None,
+            };
+            eprintln!("streamrl: sweep {} -> {}", path.display(), out.display());
+            streamrl::sweep::run(&jobs_list, &opts)?;
+            Ok(())
+        }
+        Cmd::Report { dir, out, window } => {
+            let window = match window.as_str() {
+                "seed-script" => streamrl::metrics::Window::SeedScript,
+                _ => streamrl::metrics::Window::AfterStart,
+            };
+            let r = streamrl::report::write(&dir, out.as_deref(), window)?;
+            for l in &r.left_out {
+                eprintln!("streamrl: left out {l}");
+            }
+            let files: Vec<String> = r.files.iter().map(|f| f.display().to_string()).collect();
+            eprintln!("streamrl: report of {} runs: {}", r.runs, files.join(", "));
+            Ok(())
+        }
+        Cmd::Evaluate { config, seed, out } => {
+            let mut cfg = common::config::RunConfig::load(&config)?;
+            if let Some(seed) = seed {
+                cfg.seed = seed;
+            }
+            let run = RunDir::create(streamrl::evaluate::evaluation_config(&cfg), &out)?;
+            let s = streamrl::evaluate::run(&run)?;
+            eprintln!(
+                "streamrl: {} policy: success rate {} in {:.1}s; results in {}",
+                if cfg.learner.pretrained.is_some() { "pretrained" } else { "fresh (no checkpoint)" },
+                s.last_success_rate.map_or("-".into(), |x| format!("{x:.3}")),
+                s.wall_seconds,
+                run.dir.display()
+            );
+            Ok(())
+        }
+        Cmd::Pretrain { config, ln, quiet, stop_after } => {
+            let opts = streamrl::pretrain::Options { progress: !quiet, stop_after };
+            let s = streamrl::pretrain::run(&config, ln, &opts)?;
+            eprintln!(
+                "streamrl: pretrained {} steps in {:.0}s ({:.0} steps/s, updates {:.1} GFLOP/s); success {:.3} over {} \
+                 episodes; policy in {}",
+                s.steps,
+                s.wall_seconds,
+                s.steps_per_second,
+                s.update_gflops,
+                s.success_rate,
+                s.eval_episodes,
+                s.config.output.display()
             );
             Ok(())
         }

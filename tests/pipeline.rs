@@ -205,12 +205,12 @@ fn kill_child(victim: &str) {
         .unwrap();
     let run_dir = out.join("kill/3");
     let victim_bin = bin(victim);
-    // Wait until the stream is flowing (episodes being written), then find the victim's pid.
+    // Wait until the stream is flowing (an evaluation after learning was written: eval.csv rows are
+    // flushed one by one), then find the victim's pid.
     let t0 = Instant::now();
     let pid = loop {
-        assert!(t0.elapsed() < Duration::from_secs(60), "run did not start");
-        let flowing =
-            std::fs::read_to_string(run_dir.join("episodes.csv")).map(|t| t.lines().count() > 2).unwrap_or(false);
+        assert!(t0.elapsed() < Duration::from_secs(120), "run did not start");
+        let flowing = std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() > 2).unwrap_or(false);
         let pid = processes_mentioning(&run_dir)
             .into_iter()
             .find(|pid| std::fs::read_link(format!("/proc/{pid}/exe")).map(|p| p == victim_bin).unwrap_or(false));
@@ -270,7 +270,7 @@ fn interrupt_is_a_clean_shutdown() {
     let run_dir = out.join("int/3");
     let t0 = Instant::now();
     while std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() < 3).unwrap_or(true) {
-        assert!(t0.elapsed() < Duration::from_secs(60), "no evaluations written");
+        assert!(t0.elapsed() < Duration::from_secs(120), "no evaluations written");
         std::thread::sleep(Duration::from_millis(50));
     }
     // SAFETY: SIGINT to our own child, as Ctrl-C would.
@@ -374,7 +374,19 @@ fn every_shipped_config_loads() {
             if p.is_dir() {
                 stack.push(p);
             } else if p.extension().is_some_and(|x| x == "toml") {
-                common::config::RunConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                // Each directory holds one kind of file; a sweep must also name configs that load.
+                match d.file_name().and_then(|n| n.to_str()) {
+                    Some("pretrain") => {
+                        drop(common::config::PretrainConfig::load(&p).unwrap_or_else(|e| panic!("{e}")))
+                    }
+                    Some("sweeps") => {
+                        let sweep = streamrl::sweep::SweepFile::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                        let jobs =
+                            streamrl::sweep::plan(&sweep, &p, Path::new("runs/x")).unwrap_or_else(|e| panic!("{e}"));
+                        assert!(!jobs.is_empty(), "{}: plans no runs", p.display());
+                    }
+                    _ => drop(common::config::RunConfig::load(&p).unwrap_or_else(|e| panic!("{e}"))),
+                }
                 n += 1;
             }
         }

@@ -315,6 +315,12 @@ pub enum Method {
     /// AdaptiveObGD on LayerNorm networks (spec §2.4).
     #[serde(rename = "adaptive-obgd+ln")]
     AdaptiveObGdLn,
+    /// Batch PPO adaptation after a warm start, single world, 2048-step rollouts (spec §5.6).
+    #[serde(rename = "ppo")]
+    Ppo,
+    /// Batch PPO adaptation from step 0, no warm start (spec §5.6).
+    #[serde(rename = "ppo-no-warm-start")]
+    PpoNoWarmStart,
 }
 
 impl Method {
@@ -326,11 +332,18 @@ impl Method {
             Method::AdaptiveObGd => "adaptive-obgd",
             Method::AdaptiveObGdCbp => "adaptive-obgd+cbp",
             Method::AdaptiveObGdLn => "adaptive-obgd+ln",
+            Method::Ppo => "ppo",
+            Method::PpoNoWarmStart => "ppo-no-warm-start",
         }
     }
     /// Whether the method's networks carry LayerNorm.
     pub fn layer_norm(self) -> bool {
         matches!(self, Method::AdaptiveObGdLn)
+    }
+
+    /// Whether the method is batch PPO (rollouts and minibatch epochs) rather than a stream learner.
+    pub fn is_ppo(self) -> bool {
+        matches!(self, Method::Ppo | Method::PpoNoWarmStart)
     }
 }
 
@@ -392,6 +405,10 @@ pub struct LearnerConfig {
     /// Adam TD(0) options (used by `adam`).
     #[serde(default)]
     pub adam: AdamConfig,
+    /// Batch-PPO options (used by `ppo` and `ppo-no-warm-start`); unset fields take the method's
+    /// paper values (spec §5.6).
+    #[serde(default)]
+    pub ppo: PpoSettings,
     /// Threads of the learner: 2 runs the critic's half of every step on a second core (each
     /// network's working set then fits one core's L2), which halves the update when a core is free
     /// (`cargo bench -p learner-proc`); 1 runs everything on the caller's thread. The default is 1
@@ -450,6 +467,11 @@ impl LearnerConfig {
         let adam = self.method == Method::Adam;
         self.lr.get_or_insert(if adam { 3e-8 } else { 1.0 });
         self.entropy_coeff.get_or_insert(if adam { 0.0 } else { 0.01 });
+        match self.method {
+            Method::Ppo => self.ppo.fill(&PpoConfig::adapt_warm_start()),
+            Method::PpoNoWarmStart => self.ppo.fill(&PpoConfig::adapt_no_warm_start()),
+            _ => {}
+        }
     }
 
     /// Step size (after [`Self::fill_defaults`]).
@@ -538,6 +560,387 @@ impl Default for AdamConfig {
             residual_critic: true,
             accumulate_logstd_grad: true,
         }
+    }
+}
+
+/// PPO hyperparameters, resolved (spec §5.1 phase 1 for pretraining, §5.6 for the adaptation
+/// baselines). CleanRL/ManiSkill-style PPO: GAE, clipped surrogate, value loss, one Adam over all
+/// parameters, global gradient-norm clip, target-KL early stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Adam learning rate (no annealing).
+    pub lr: f32,
+    /// Adam eps.
+    pub adam_eps: f32,
+    /// Rollout length per world.
+    pub num_steps: usize,
+    /// Discount γ.
+    pub gamma: f32,
+    /// GAE λ.
+    pub gae_lambda: f32,
+    /// Minibatches per epoch.
+    pub num_minibatches: usize,
+    /// Epochs per rollout.
+    pub update_epochs: usize,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// Surrogate clip ε.
+    pub clip_coef: f32,
+    /// Clip the value loss around the rollout's values.
+    pub clip_vloss: bool,
+    /// Entropy bonus coefficient.
+    pub ent_coef: f32,
+    /// Value loss coefficient.
+    pub vf_coef: f32,
+    /// Global gradient-norm clip over all parameters.
+    pub max_grad_norm: f32,
+    /// Stop the epochs once the approximate KL exceeds this (none = never).
+    pub target_kl: Option<f32>,
+    /// Bootstrap time-limit truncations with V(final observation); otherwise they count as terminal.
+    pub bootstrap_truncated: bool,
+}
+
+impl PpoConfig {
+    /// SEED `batch_ppo_pretrain.py` (spec §5.1 phase 1): lr 3e-4, 16-step rollouts, 32 minibatches,
+    /// 8 epochs, clip 0.2, no value clipping, ent 0, vf 0.5, grad-norm 0.5, target KL 0.1, truncations
+    /// bootstrapped.
+    pub fn pretrain() -> Self {
+        Self {
+            lr: 3e-4,
+            adam_eps: 1e-5,
+            num_steps: 16,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            num_minibatches: 32,
+            update_epochs: 8,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: false,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: Some(0.1),
+            bootstrap_truncated: true,
+        }
+    }
+
+    /// Batch PPO with warm start (`ppo`, spec §5.6, older SEED file, unconfirmed): lr 3e-8, 2048-step
+    /// rollouts, 128 minibatches, 10 epochs, ent 0.001, no target KL, unclipped value loss, no
+    /// truncation bootstrap.
+    pub fn adapt_warm_start() -> Self {
+        Self {
+            lr: 3e-8,
+            num_steps: 2048,
+            num_minibatches: 128,
+            update_epochs: 10,
+            ent_coef: 0.001,
+            target_kl: None,
+            clip_vloss: false,
+            bootstrap_truncated: false,
+            ..Self::pretrain()
+        }
+    }
+
+    /// Batch PPO without warm start (`ppo-no-warm-start`, spec §5.6): lr 3e-6, 2048-step rollouts,
+    /// 8 minibatches, 4 epochs, clipped value loss, ent 0, target KL 0.015, truncations bootstrapped.
+    pub fn adapt_no_warm_start() -> Self {
+        Self {
+            lr: 3e-6,
+            num_steps: 2048,
+            num_minibatches: 8,
+            update_epochs: 4,
+            ent_coef: 0.0,
+            target_kl: Some(0.015),
+            clip_vloss: true,
+            bootstrap_truncated: true,
+            ..Self::pretrain()
+        }
+    }
+
+    /// Check ranges; `prefix` is the dotted path of this table (e.g. `learner.ppo`).
+    pub fn check(&self) -> Result<(), (String, String)> {
+        let err = |f: &str, m: String| Err((f.to_string(), m));
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return err("lr", format!("expected a positive learning rate, got {}", self.lr));
+        }
+        if !(self.adam_eps.is_finite() && self.adam_eps > 0.0) {
+            return err("adam_eps", format!("expected a positive eps, got {}", self.adam_eps));
+        }
+        if self.num_steps == 0 || self.num_minibatches == 0 || self.update_epochs == 0 {
+            return err("num_steps", "num_steps, num_minibatches and update_epochs must be positive".into());
+        }
+        for (f, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
+            if !(0.0..=1.0).contains(&v) {
+                return err(f, format!("expected a number in [0, 1], got {v}"));
+            }
+        }
+        for (f, v) in [
+            ("clip_coef", self.clip_coef),
+            ("ent_coef", self.ent_coef),
+            ("vf_coef", self.vf_coef),
+            ("max_grad_norm", self.max_grad_norm),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return err(f, format!("expected a finite number >= 0, got {v}"));
+            }
+        }
+        if let Some(k) = self.target_kl
+            && !(k.is_finite() && k > 0.0)
+        {
+            return err("target_kl", format!("expected a positive KL, got {k}"));
+        }
+        Ok(())
+    }
+}
+
+/// PPO settings as written in a config: every field optional, filled from a preset.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpoSettings {
+    /// See [`PpoConfig::lr`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lr: Option<f32>,
+    /// See [`PpoConfig::adam_eps`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adam_eps: Option<f32>,
+    /// See [`PpoConfig::num_steps`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub num_steps: Option<usize>,
+    /// See [`PpoConfig::gamma`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f32>,
+    /// See [`PpoConfig::gae_lambda`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gae_lambda: Option<f32>,
+    /// See [`PpoConfig::num_minibatches`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub num_minibatches: Option<usize>,
+    /// See [`PpoConfig::update_epochs`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update_epochs: Option<usize>,
+    /// See [`PpoConfig::norm_adv`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub norm_adv: Option<bool>,
+    /// See [`PpoConfig::clip_coef`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip_coef: Option<f32>,
+    /// See [`PpoConfig::clip_vloss`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip_vloss: Option<bool>,
+    /// See [`PpoConfig::ent_coef`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ent_coef: Option<f32>,
+    /// See [`PpoConfig::vf_coef`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vf_coef: Option<f32>,
+    /// See [`PpoConfig::max_grad_norm`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_grad_norm: Option<f32>,
+    /// See [`PpoConfig::target_kl`]; `0` disables the early stop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_kl: Option<f32>,
+    /// See [`PpoConfig::bootstrap_truncated`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bootstrap_truncated: Option<bool>,
+}
+
+impl PpoSettings {
+    /// Fill every unset field from `preset` (`target_kl` none is written as 0).
+    pub fn fill(&mut self, preset: &PpoConfig) {
+        let p = preset;
+        self.lr.get_or_insert(p.lr);
+        self.adam_eps.get_or_insert(p.adam_eps);
+        self.num_steps.get_or_insert(p.num_steps);
+        self.gamma.get_or_insert(p.gamma);
+        self.gae_lambda.get_or_insert(p.gae_lambda);
+        self.num_minibatches.get_or_insert(p.num_minibatches);
+        self.update_epochs.get_or_insert(p.update_epochs);
+        self.norm_adv.get_or_insert(p.norm_adv);
+        self.clip_coef.get_or_insert(p.clip_coef);
+        self.clip_vloss.get_or_insert(p.clip_vloss);
+        self.ent_coef.get_or_insert(p.ent_coef);
+        self.vf_coef.get_or_insert(p.vf_coef);
+        self.max_grad_norm.get_or_insert(p.max_grad_norm);
+        self.target_kl.get_or_insert(p.target_kl.unwrap_or(0.0));
+        self.bootstrap_truncated.get_or_insert(p.bootstrap_truncated);
+    }
+
+    /// The settings over `preset`.
+    pub fn resolve(&self, preset: &PpoConfig) -> PpoConfig {
+        let mut s = self.clone();
+        s.fill(preset);
+        PpoConfig {
+            lr: s.lr.unwrap_or(preset.lr),
+            adam_eps: s.adam_eps.unwrap_or(preset.adam_eps),
+            num_steps: s.num_steps.unwrap_or(preset.num_steps),
+            gamma: s.gamma.unwrap_or(preset.gamma),
+            gae_lambda: s.gae_lambda.unwrap_or(preset.gae_lambda),
+            num_minibatches: s.num_minibatches.unwrap_or(preset.num_minibatches),
+            update_epochs: s.update_epochs.unwrap_or(preset.update_epochs),
+            norm_adv: s.norm_adv.unwrap_or(preset.norm_adv),
+            clip_coef: s.clip_coef.unwrap_or(preset.clip_coef),
+            clip_vloss: s.clip_vloss.unwrap_or(preset.clip_vloss),
+            ent_coef: s.ent_coef.unwrap_or(preset.ent_coef),
+            vf_coef: s.vf_coef.unwrap_or(preset.vf_coef),
+            max_grad_norm: s.max_grad_norm.unwrap_or(preset.max_grad_norm),
+            target_kl: s.target_kl.filter(|k| *k > 0.0),
+            bootstrap_truncated: s.bootstrap_truncated.unwrap_or(preset.bootstrap_truncated),
+        }
+    }
+}
+
+impl LearnerConfig {
+    /// The PPO hyperparameters of a `ppo` / `ppo-no-warm-start` learner.
+    pub fn ppo_config(&self) -> PpoConfig {
+        let preset = match self.method {
+            Method::PpoNoWarmStart => PpoConfig::adapt_no_warm_start(),
+            _ => PpoConfig::adapt_warm_start(),
+        };
+        self.ppo.resolve(&preset)
+    }
+}
+
+/// `streamrl pretrain`: batch-PPO pretraining on the unchanged task (spec §5.1 phase 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainConfig {
+    /// Name of the run (its state directory is `<state_dir>/<experiment>[-ln]/`).
+    pub experiment: String,
+    /// Master seed.
+    #[serde(default)]
+    pub seed: u64,
+    /// Task (unchanged world; no scenario).
+    pub task: TaskConfig,
+    /// Environment steps in total (all worlds).
+    pub total_steps: u64,
+    /// Worlds stepped in parallel (spec: 1024).
+    #[serde(default = "d_num_envs")]
+    pub num_envs: usize,
+    /// LayerNorm networks (`--ln` sets it).
+    #[serde(default)]
+    pub layer_norm: bool,
+    /// Hidden width.
+    #[serde(default = "d_hidden")]
+    pub hidden: usize,
+    /// Hidden layers.
+    #[serde(default = "d_hidden_layers")]
+    pub hidden_layers: usize,
+    /// Initial log-std.
+    #[serde(default = "d_log_std_init")]
+    pub log_std_init: f32,
+    /// Sparse-init sparsity (SEED's models apply it at construction).
+    #[serde(default = "d_sparsity")]
+    pub sparsity: f32,
+    /// PPO hyperparameters over [`PpoConfig::pretrain`].
+    #[serde(default)]
+    pub ppo: PpoSettings,
+    /// Save a resumable state every this many PPO iterations.
+    #[serde(default = "d_checkpoint_every")]
+    pub checkpoint_every: u64,
+    /// Where the final policy goes (`--ln` inserts `-ln` before the extension).
+    pub output: PathBuf,
+    /// Directory of resumable pretraining states.
+    #[serde(default = "d_state_dir")]
+    pub state_dir: PathBuf,
+    /// Episodes of the final stochastic evaluation on the unchanged task.
+    #[serde(default = "d_pretrain_eval")]
+    pub eval_episodes: u32,
+    /// Worker threads (0 = one per core).
+    #[serde(default)]
+    pub threads: usize,
+}
+fn d_num_envs() -> usize {
+    1024
+}
+fn d_checkpoint_every() -> u64 {
+    25
+}
+fn d_state_dir() -> PathBuf {
+    PathBuf::from("runs/pretrain")
+}
+fn d_pretrain_eval() -> u32 {
+    200
+}
+
+impl PretrainConfig {
+    /// Read and validate a pretraining config.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parse and validate TOML text; `path` is only used in messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut c: PretrainConfig = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+        c.ppo.fill(&PpoConfig::pretrain());
+        if c.task.max_episode_steps.is_none() {
+            c.task.max_episode_steps = Some(c.task.name.default_max_episode_steps());
+        }
+        let bad = |field: &str, message: String| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            message,
+        };
+        if c.total_steps == 0 {
+            return Err(bad("total_steps", "expected a positive number of steps".into()));
+        }
+        if c.num_envs == 0 || c.num_envs > 65_536 {
+            return Err(bad("num_envs", format!("expected 1..=65536 worlds, got {}", c.num_envs)));
+        }
+        if c.checkpoint_every == 0 {
+            return Err(bad("checkpoint_every", "expected at least 1 iteration".into()));
+        }
+        if c.hidden == 0 || c.hidden_layers == 0 {
+            return Err(bad("hidden", "expected a positive width and layer count".into()));
+        }
+        let ppo = c.ppo_config();
+        ppo.check().map_err(|(f, m)| bad(&format!("ppo.{f}"), m))?;
+        let batch = c.num_envs * ppo.num_steps;
+        if !batch.is_multiple_of(ppo.num_minibatches) {
+            return Err(bad(
+                "ppo.num_minibatches",
+                format!("{} does not divide the batch num_envs × num_steps = {batch}", ppo.num_minibatches),
+            ));
+        }
+        Ok(c)
+    }
+
+    /// Resolved PPO hyperparameters.
+    pub fn ppo_config(&self) -> PpoConfig {
+        self.ppo.resolve(&PpoConfig::pretrain())
+    }
+
+    /// Switch to LayerNorm networks: `layer_norm = true`, `-ln` appended to the output's file stem and
+    /// to the experiment name.
+    pub fn with_layer_norm(mut self) -> Self {
+        if !self.layer_norm {
+            self.layer_norm = true;
+            self.experiment.push_str("-ln");
+            let stem = self.output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let ext = self.output.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+            self.output.set_file_name(format!("{stem}-ln{ext}"));
+        }
+        self
+    }
+
+    /// The network architecture.
+    pub fn arch(&self) -> crate::nn::Arch {
+        let (obs_dim, act_dim) = self.task.name.dims();
+        crate::nn::Arch {
+            obs_dim,
+            act_dim,
+            hidden: self.hidden,
+            hidden_layers: self.hidden_layers,
+            layer_norm: self.layer_norm,
+        }
+    }
+
+    /// Serialise.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises")
     }
 }
 
@@ -747,6 +1150,9 @@ impl RunConfig {
         }
         if !(1..=2).contains(&l.threads) {
             return Err(bad("learner.threads", format!("expected 1 or 2, got {}", l.threads)));
+        }
+        if l.method.is_ppo() {
+            l.ppo_config().check().map_err(|(f, m)| bad(&format!("learner.ppo.{f}"), m))?;
         }
         if l.hidden_layers == 0 || l.hidden_layers > 16 {
             return Err(bad("learner.hidden_layers", format!("expected 1..=16 layers, got {}", l.hidden_layers)));

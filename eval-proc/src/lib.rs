@@ -10,7 +10,7 @@
 
 use std::time::Instant;
 
-use common::config::{EvalActions, EvalConfig, RunConfig, ScenarioConfig};
+use common::config::{EvalActions, EvalConfig, RunConfig, ScenarioConfig, TaskConfig};
 use common::nn::{Arch, PolicyEval, log_std_of, sample_gaussian};
 use common::rng::{Role, rng_for};
 use common::wire::{EvalReport, PROTOCOL_VERSION, WireError, snapshot_len};
@@ -57,18 +57,46 @@ pub struct Evaluator {
 impl Evaluator {
     /// The evaluator of a run.
     pub fn new(cfg: &RunConfig) -> Result<Self, EvalError> {
-        let env = Env::new(&cfg.task, &cfg.scenario)?;
-        let arch = cfg.arch(env.obs_dim(), env.act_dim());
+        let (obs_dim, act_dim) = cfg.task.name.dims();
+        Self::with_arch(
+            &cfg.task,
+            &cfg.scenario,
+            &cfg.eval,
+            cfg.arch(obs_dim, act_dim),
+            cfg.seed,
+            cfg.learner.normalize_obs,
+        )
+    }
+
+    /// An evaluator of `task` under `scenario` for networks of `arch` (e.g. a pretrained policy outside
+    /// any stream run).
+    pub fn with_arch(
+        task: &TaskConfig,
+        scenario: &ScenarioConfig,
+        eval: &EvalConfig,
+        arch: Arch,
+        seed: u64,
+        normalize_obs: bool,
+    ) -> Result<Self, EvalError> {
+        let env = Env::new(task, scenario)?;
+        if (env.obs_dim(), env.act_dim()) != (arch.obs_dim, arch.act_dim) {
+            return Err(EvalError::Wire(WireError::Dimension {
+                message: "Evaluator",
+                field: "obs_dim",
+                got: arch.obs_dim as u64,
+                expected: env.obs_dim() as u64,
+            }));
+        }
         Ok(Self {
             policy: PolicyEval::new(arch),
             mean: vec![0.0; arch.act_dim],
             action: vec![0.0; arch.act_dim],
             obs_in: vec![0.0; arch.obs_dim],
-            normalize_obs: cfg.learner.normalize_obs,
+            normalize_obs,
             env,
             arch,
-            cfg: cfg.eval.clone(),
-            seed: cfg.seed,
+            cfg: eval.clone(),
+            seed,
         })
     }
 

@@ -16,10 +16,13 @@ pub mod adam_td0;
 pub mod adaptive_obgd;
 pub mod cbp;
 pub mod kernels;
+pub mod learner;
 pub mod network;
 pub mod normalize;
 pub mod obgd;
 pub mod partner;
+pub mod ppo;
+pub mod ppo_stream;
 pub mod stream;
 pub mod stream_ac;
 

@@ -14,7 +14,8 @@ use common::wire::{
     Action, PROTOCOL_VERSION, Phase, SnapshotHeader, Step, WireError, action_flags, check_seq, flags, snapshot_len,
 };
 
-use crate::{LearnerError, StreamLearner, Transition};
+use crate::learner::Learner;
+use crate::{LearnerError, Transition};
 
 /// Why the stream could not continue.
 #[derive(Debug, thiserror::Error)]
@@ -66,7 +67,7 @@ struct Pending {
 
 /// Learner plus the stream bookkeeping around it.
 pub struct LearnerStream {
-    learner: StreamLearner,
+    learner: Learner,
     steps_total: u64,
     overlap: bool,
     eval_steps: Vec<u64>,
@@ -100,7 +101,7 @@ impl LearnerStream {
     /// A learner for `cfg` on a task with the given sizes.
     pub fn new(cfg: &RunConfig, obs_dim: usize, act_dim: usize) -> Result<Self, StreamError> {
         let arch = cfg.arch(obs_dim, act_dim);
-        let learner = StreamLearner::new(&cfg.learner, arch, cfg.seed)?;
+        let learner = Learner::new(&cfg.learner, arch, cfg.seed)?;
         Ok(Self {
             learner,
             steps_total: cfg.steps,
@@ -137,7 +138,7 @@ impl LearnerStream {
     }
 
     /// The learner itself (weights, saving).
-    pub fn learner(&mut self) -> &mut StreamLearner {
+    pub fn learner(&mut self) -> &mut Learner {
         &mut self.learner
     }
 
@@ -217,18 +218,15 @@ impl LearnerStream {
 
     /// Learn from `(obs, action, reward, next_obs)`.
     fn learn(&mut self, reward: f32, terminated: bool, truncated: bool) -> Result<(), StreamError> {
-        let info = self.learner.update(&Transition {
+        let t = Transition {
             obs: &self.obs,
             action: &self.action,
             reward,
             next_obs: &self.next_obs,
             terminated,
             truncated,
-        });
-        if !info.delta.is_finite() {
-            return Err(StreamError::Diverged { step: self.learner.step_count(), quantity: "TD error" });
-        }
-        Ok(())
+        };
+        self.learner.learn(&t).map_err(|quantity| StreamError::Diverged { step: self.learner.step_count(), quantity })
     }
 
     /// Handle one step and write the answer into `out` (left untouched on error).

@@ -91,6 +91,25 @@ pub struct StreamLearner {
     buf: Buffers,
 }
 
+/// The weights a learner starts from: `cfg.pretrained` if set (a checkpoint without a critic gets a
+/// fresh one), else sparse init (spec §2.2) from `Role::Init` streams 0 (actor) and 1 (critic).
+pub fn initial_weights(cfg: &LearnerConfig, arch: &Arch, seed: u64) -> Result<(Vec<f32>, Vec<f32>), LearnerError> {
+    Ok(match &cfg.pretrained {
+        Some(path) => {
+            let ck = load_checkpoint(path, arch)?;
+            let critic = ck.critic.unwrap_or_else(|| {
+                tracing::warn!("{}: no critic in the checkpoint; starting a fresh critic", path.display());
+                init_critic(arch, cfg.sparsity, &mut rng_for(seed, Role::Init, 1))
+            });
+            (ck.actor, critic)
+        }
+        None => (
+            init_actor(arch, cfg.sparsity, cfg.log_std_init, &mut rng_for(seed, Role::Init, 0)),
+            init_critic(arch, cfg.sparsity, &mut rng_for(seed, Role::Init, 1)),
+        ),
+    })
+}
+
 impl StreamLearner {
     /// A learner for `cfg` on networks of `arch`: loads `cfg.pretrained` if set (a checkpoint without a
     /// critic gets a fresh one), else sparse-initialises both networks from `Role::Init` streams 0
@@ -116,20 +135,7 @@ impl StreamLearner {
                 "CBP on LayerNorm networks is not defined (SEED passes no ln_layer)".into(),
             ));
         }
-        let (actor_params, critic_params) = match &cfg.pretrained {
-            Some(path) => {
-                let ck = load_checkpoint(path, &arch)?;
-                let critic = ck.critic.unwrap_or_else(|| {
-                    tracing::warn!("{}: no critic in the checkpoint; starting a fresh critic", path.display());
-                    init_critic(&arch, cfg.sparsity, &mut rng_for(seed, Role::Init, 1))
-                });
-                (ck.actor, critic)
-            }
-            None => (
-                init_actor(&arch, cfg.sparsity, cfg.log_std_init, &mut rng_for(seed, Role::Init, 0)),
-                init_critic(&arch, cfg.sparsity, &mut rng_for(seed, Role::Init, 1)),
-            ),
-        };
+        let (actor_params, critic_params) = initial_weights(cfg, &arch, seed)?;
         let obgd = |kappa| ObGd { lr: cfg.lr(), gamma: cfg.gamma, lambda: cfg.lambda, kappa };
         let adaptive = |kappa| AdaptiveObGd { base: obgd(kappa), beta2: cfg.beta2, eps: cfg.eps, counter: 0 };
         let adam = AdamTd0 {
@@ -150,6 +156,12 @@ impl StreamLearner {
                 StateKind::AdaptiveObGd,
             ),
             Method::Adam => (Optimizer::Adam(adam), Optimizer::Adam(adam), StateKind::Adam),
+            Method::Ppo | Method::PpoNoWarmStart => {
+                return Err(LearnerError::Arch(format!(
+                    "method {} is batch PPO, not a stream learner (use learner_proc::ppo_stream)",
+                    method.name()
+                )));
+            }
         };
         let (actor_layout, critic_layout) = (Layout::new(&arch, Net::Actor), Layout::new(&arch, Net::Critic));
         let cbp = |layout: &Layout, index| {

@@ -67,6 +67,9 @@ pub struct TrainingWorld {
     /// Protocol version written into steps (only changed to emulate an old peer in tests).
     protocol: u32,
     episodes: Option<EpisodesCsv>,
+    /// Flush `episodes.csv` whenever this many transitions are done (the eval cadence), so a killed run
+    /// loses at most the rows since the last evaluation.
+    flush_every: u64,
     /// Physics time per control step.
     pub latency: Latency,
 }
@@ -86,6 +89,7 @@ impl TrainingWorld {
             awaiting_reset: false,
             protocol: PROTOCOL_VERSION,
             episodes,
+            flush_every: cfg.eval.every,
             latency: Latency::new(),
         })
     }
@@ -184,6 +188,9 @@ impl TrainingWorld {
             f |= flags::SUCCESS;
         }
         self.header(out, f, o.reward);
+        if self.flush_every > 0 && self.step.is_multiple_of(self.flush_every) {
+            self.flush()?;
+        }
         if o.terminated || o.truncated {
             self.awaiting_reset = true;
             if let Some(csv) = &mut self.episodes {

@@ -154,6 +154,53 @@ pub fn save_checkpoint(
     std::fs::write(path, bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
 }
 
+/// Write flat `f32` vectors as 1-D safetensors tensors (e.g. a resumable training state: weights plus
+/// optimizer moments), byte-for-byte deterministic like [`save_checkpoint`]; written to a temporary
+/// file, synced and renamed, so a crash never leaves a half-written state.
+pub fn save_tensors(
+    path: &Path,
+    tensors: &[(&str, &[f32])],
+    metadata: &BTreeMap<String, String>,
+) -> Result<(), NnError> {
+    let views: Vec<(String, F32View)> =
+        tensors.iter().map(|(n, d)| (n.to_string(), F32View { shape: vec![d.len()], data: d })).collect();
+    let bytes = serialize_sorted(views, metadata);
+    let io = |source| NnError::Io { path: path.to_path_buf(), source };
+    let tmp = path.with_extension("tmp");
+    {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(&bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Tensors by name, each a flat `f32` vector.
+pub type Tensors = BTreeMap<String, Vec<f32>>;
+
+/// Read every tensor of a safetensors file as a flat `f32` vector, with the metadata.
+pub fn load_tensors(path: &Path) -> Result<(Tensors, BTreeMap<String, String>), NnError> {
+    let p = || path.to_path_buf();
+    let bytes = std::fs::read(path).map_err(|source| NnError::Io { path: p(), source })?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
+    let (_, header) =
+        SafeTensors::read_metadata(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
+    let metadata: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
+    let mut out = BTreeMap::new();
+    for (name, view) in st.tensors() {
+        if view.dtype() != Dtype::F32 {
+            return Err(NnError::Format {
+                path: p(),
+                message: format!("tensor {name}: expected F32, found {:?}", view.dtype()),
+            });
+        }
+        let data = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        out.insert(name, data);
+    }
+    Ok((out, metadata))
+}
+
 /// The safetensors byte layout: u64 LE header length, JSON header (space-padded to 8 bytes), data.
 fn serialize_sorted(mut views: Vec<(String, F32View)>, meta: &BTreeMap<String, String>) -> Vec<u8> {
     views.sort_by(|a, b| a.0.cmp(&b.0));

@@ -9,6 +9,7 @@
 //! * [`checkpoint`]: safetensors load/save.
 
 pub mod arch;
+pub mod batch;
 pub mod checkpoint;
 pub mod init;
 pub mod kernels;
@@ -17,7 +18,7 @@ pub mod policy;
 pub mod simd;
 
 pub use arch::{Arch, LN_EPS, Net, TensorRole, TensorSpec};
-pub use checkpoint::{Checkpoint, NnError, load_checkpoint, save_checkpoint};
+pub use checkpoint::{Checkpoint, NnError, load_checkpoint, load_tensors, save_checkpoint, save_tensors};
 pub use init::{init_actor, init_critic, sparse_init};
 pub use mlp::{Activations, LayerLayout, Layout};
 pub use policy::{PolicyEval, entropy, log_prob, log_prob_grad, log_std_of, sample_gaussian};

@@ -129,3 +129,65 @@ impl RandomStream {
         }
     }
 }
+
+pub const MAX_STEPS: u32 = 50;
+
+/// Position p ∈ [−1.5, 1.5]², goal g ~ U(−1, 1)²; obs = (p, g − p); a clipped to [−1, 1]² moves
+/// p by 0.1·a; reward 10·(progress towards g); terminates within 0.1 of g, truncates after 50 steps.
+pub struct PointMass {
+    p: [f32; 2],
+    g: [f32; 2],
+    t: u32,
+    rng: StreamRng,
+}
+
+impl PointMass {
+    pub fn new(seed: u64) -> Self {
+        Self { p: [0.0; 2], g: [0.0; 2], t: 0, rng: rng_for(seed, Role::Sim, 3) }
+    }
+    pub fn obs(&self) -> [f32; 4] {
+        [self.p[0], self.p[1], self.g[0] - self.p[0], self.g[1] - self.p[1]]
+    }
+    pub fn dist(&self) -> f32 {
+        ((self.g[0] - self.p[0]).powi(2) + (self.g[1] - self.p[1]).powi(2)).sqrt()
+    }
+    pub fn reset(&mut self) -> [f32; 4] {
+        for i in 0..2 {
+            self.p[i] = self.rng.random_range(-1.0..1.0);
+            self.g[i] = self.rng.random_range(-1.0..1.0);
+        }
+        self.t = 0;
+        self.obs()
+    }
+    /// (obs, reward, terminated, truncated)
+    pub fn step(&mut self, a: &[f32]) -> ([f32; 4], f32, bool, bool) {
+        let before = self.dist();
+        for (p, a) in self.p.iter_mut().zip(a) {
+            *p = (*p + 0.1 * a.clamp(-1.0, 1.0)).clamp(-1.5, 1.5);
+        }
+        self.t += 1;
+        let after = self.dist();
+        (self.obs(), 10.0 * (before - after), after < 0.1, self.t >= MAX_STEPS)
+    }
+}
+
+/// The best 200-episode mean return of a uniformly random policy over 10,000 episodes.
+pub fn random_policy_best() -> f64 {
+    let mut env = PointMass::new(77);
+    let mut rng = rng_for(5, Role::Eval, 0);
+    let mut returns = Vec::new();
+    for _ in 0..10_000 {
+        env.reset();
+        let mut ret = 0.0f64;
+        loop {
+            let a = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let (_, r, te, tr) = env.step(&a);
+            ret += r as f64;
+            if te || tr {
+                break;
+            }
+        }
+        returns.push(ret);
+    }
+    returns.chunks(200).map(|c| c.iter().sum::<f64>() / c.len() as f64).fold(f64::MIN, f64::max)
+}

@@ -1,0 +1,229 @@
+//! Minibatch forward and backward passes of the flat-parameter MLP (spec §2.4) as faer matrix–matrix
+//! products, for batch PPO (spec §5.1 phase 1, §5.6). Same layout, LayerNorm and tanh as the
+//! single-sample kernels ([`super::mlp`]), so a network trained here runs unchanged in the stream.
+//!
+//! Rows are samples: the input is `B × in` row-major, every layer's output `B × out` row-major.
+//! `Y = X·Wᵀ + b` with `W` the row-major `[out, in]` weight; backward `∂W = Gᵀ·X`, `∂b = Σ_rows G`,
+//! `∂X = G·W`. With `Par::rayon(n)` faer splits the output blocks over threads (never the inner
+//! dimension), so results do not depend on thread timing.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use super::arch::LN_EPS;
+use super::kernels::{layer_norm_backward, layer_norm_forward, tanh_backward, tanh_inplace};
+use super::mlp::Layout;
+use super::simd::Isa;
+
+/// Activations of one minibatch, kept for the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct BatchActs {
+    /// Samples in the batch.
+    pub rows: usize,
+    /// The input, `rows × obs`.
+    pub input: Vec<f32>,
+    /// Post-tanh output of each hidden layer, `rows × H`.
+    pub hidden: Vec<Vec<f32>>,
+    /// LayerNorm-normalised pre-activations of each hidden layer (LN networks only).
+    pub normed: Vec<Vec<f32>>,
+    /// LayerNorm `1/sqrt(var + eps)` per hidden layer and row (LN networks only).
+    pub rstd: Vec<Vec<f32>>,
+    /// Head output, `rows × out`.
+    pub out: Vec<f32>,
+}
+
+/// Scratch of the backward pass (reused between calls).
+#[derive(Debug, Clone, Default)]
+pub struct BatchGrads {
+    g: Vec<f32>,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+}
+
+/// `y[r] = b` for every row, then `Y += X·Wᵀ` (`W` is `b.len() × fan_in`, row-major).
+fn linear(x: &[f32], w: &[f32], b: &[f32], fan_in: usize, y: &mut [f32], par: Par) {
+    let (fan_out, rows) = (b.len(), x.len() / fan_in);
+    for row in y.chunks_exact_mut(fan_out) {
+        row.copy_from_slice(b);
+    }
+    let x = MatRef::from_row_major_slice(x, rows, fan_in);
+    let w = MatRef::from_row_major_slice(w, fan_out, fan_in);
+    matmul(MatMut::from_row_major_slice_mut(y, rows, fan_out), Accum::Add, x, w.transpose(), 1.0f32, par);
+}
+
+/// Forward pass of a minibatch `x` (`rows × obs`); returns the head output (`rows × out`).
+pub fn forward_batch<'a>(
+    isa: Isa,
+    layout: &Layout,
+    params: &[f32],
+    x: &[f32],
+    acts: &'a mut BatchActs,
+    par: Par,
+) -> &'a [f32] {
+    assert_eq!(params.len(), layout.len, "parameter vector length");
+    let arch = &layout.arch;
+    let rows = x.len() / arch.obs_dim;
+    assert_eq!(rows * arch.obs_dim, x.len(), "input is not rows × obs");
+    let hl = layout.hidden_layers();
+    acts.rows = rows;
+    acts.input.clear();
+    acts.input.extend_from_slice(x);
+    acts.hidden.resize_with(hl, Vec::new);
+    let ln = arch.layer_norm;
+    acts.normed.resize_with(if ln { hl } else { 0 }, Vec::new);
+    acts.rstd.resize_with(if ln { hl } else { 0 }, Vec::new);
+    for (l, layer) in layout.layers.iter().enumerate() {
+        let (fi, fo) = (layer.fan_in, layer.fan_out);
+        let w = &params[layer.weight.clone()];
+        let b = &params[layer.bias.clone()];
+        if l == hl {
+            acts.out.resize(rows * fo, 0.0);
+            let input = if l == 0 { &acts.input } else { &acts.hidden[l - 1] };
+            linear(input, w, b, fi, &mut acts.out, par);
+            break;
+        }
+        let mut y = std::mem::take(&mut acts.hidden[l]);
+        y.resize(rows * fo, 0.0);
+        {
+            let input = if l == 0 { &acts.input } else { &acts.hidden[l - 1] };
+            linear(input, w, b, fi, &mut y, par);
+        }
+        if let Some((g, beta)) = &layer.ln {
+            let (g, beta) = (&params[g.clone()], &params[beta.clone()]);
+            let normed = &mut acts.normed[l];
+            normed.resize(rows * fo, 0.0);
+            let rstd = &mut acts.rstd[l];
+            rstd.resize(rows, 0.0);
+            for ((row, n), r) in y.chunks_exact_mut(fo).zip(normed.chunks_exact_mut(fo)).zip(rstd.iter_mut()) {
+                *r = layer_norm_forward(row, g, beta, n, LN_EPS);
+            }
+        }
+        tanh_inplace(isa, &mut y);
+        acts.hidden[l] = y;
+    }
+    &acts.out
+}
+
+/// Backward pass: `grad` (parameter layout) receives `∂(Σ g_out ⊙ out)/∂θ` for every MLP parameter of
+/// the batch in `acts` (`g_out` is `rows × out`); log-std entries are left untouched.
+pub fn backward_batch(
+    layout: &Layout,
+    params: &[f32],
+    acts: &BatchActs,
+    g_out: &[f32],
+    grad: &mut [f32],
+    scratch: &mut BatchGrads,
+    par: Par,
+) {
+    assert_eq!(grad.len(), layout.len);
+    let rows = acts.rows;
+    let BatchGrads { g, gx, gy } = scratch;
+    g.clear();
+    g.extend_from_slice(g_out);
+    for l in (0..layout.layers.len()).rev() {
+        let layer = &layout.layers[l];
+        let (fi, fo) = (layer.fan_in, layer.fan_out);
+        let x = if l == 0 { &acts.input[..] } else { &acts.hidden[l - 1][..] };
+        let gm = MatRef::from_row_major_slice(g, rows, fo);
+        // ∂W = Gᵀ·X, ∂b = column sums of G.
+        let gw = MatMut::from_row_major_slice_mut(&mut grad[layer.weight.clone()], fo, fi);
+        matmul(gw, Accum::Replace, gm.transpose(), MatRef::from_row_major_slice(x, rows, fi), 1.0f32, par);
+        let gb = &mut grad[layer.bias.clone()];
+        gb.fill(0.0);
+        for row in g.chunks_exact(fo) {
+            for (s, v) in gb.iter_mut().zip(row) {
+                *s += v;
+            }
+        }
+        if l == 0 {
+            break;
+        }
+        // ∂X = G·W, then back through tanh (and LayerNorm) of hidden layer l − 1.
+        gx.resize(rows * fi, 0.0);
+        let w = MatRef::from_row_major_slice(&params[layer.weight.clone()], fo, fi);
+        matmul(MatMut::from_row_major_slice_mut(gx, rows, fi), Accum::Replace, gm, w, 1.0f32, par);
+        let h = &acts.hidden[l - 1];
+        gy.resize(rows * fi, 0.0);
+        tanh_backward(gx, h, gy);
+        let below = &layout.layers[l - 1];
+        g.resize(rows * fi, 0.0);
+        if let Some((gr, br)) = &below.ln {
+            let normed = &acts.normed[l - 1];
+            let rstd = &acts.rstd[l - 1];
+            let gamma = &params[gr.clone()];
+            let (ggam, gbeta) = {
+                let (lo, hi) = grad.split_at_mut(br.start);
+                (&mut lo[gr.clone()], &mut hi[..br.len()])
+            };
+            ggam.fill(0.0);
+            gbeta.fill(0.0);
+            for (((gyr, nr), gr_out), &r) in
+                gy.chunks_exact(fi).zip(normed.chunks_exact(fi)).zip(g.chunks_exact_mut(fi)).zip(rstd)
+            {
+                for i in 0..fi {
+                    ggam[i] += gyr[i] * nr[i];
+                    gbeta[i] += gyr[i];
+                }
+                layer_norm_backward(gyr, nr, gamma, r, gr_out);
+            }
+        } else {
+            g.copy_from_slice(gy);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::mlp::{Activations, backward_reference, forward};
+    use crate::nn::{Arch, Net, init_actor};
+    use crate::rng::{Role, rng_for};
+
+    /// The batch passes equal the single-sample reference, row by row (forward) and summed (backward).
+    #[test]
+    fn batch_matches_single_sample_reference() {
+        for ln in [false, true] {
+            let arch = Arch { obs_dim: 7, act_dim: 3, hidden: 16, hidden_layers: 3, layer_norm: ln };
+            let layout = Layout::new(&arch, Net::Actor);
+            let mut rng = rng_for(1, Role::Init, 0);
+            let mut params = init_actor(&arch, 0.0, -0.5, &mut rng);
+            // Non-trivial LayerNorm affine parameters.
+            if let Some((g, b)) = &layout.layers[1].ln {
+                for (i, p) in params[g.clone()].iter_mut().enumerate() {
+                    *p = 1.0 + 0.1 * i as f32;
+                }
+                for (i, p) in params[b.clone()].iter_mut().enumerate() {
+                    *p = 0.05 * i as f32 - 0.2;
+                }
+            }
+            let rows = 5;
+            let x: Vec<f32> = (0..rows * 7).map(|i| ((i * 37 % 11) as f32 - 5.0) / 4.0).collect();
+            let g_out: Vec<f32> = (0..rows * 3).map(|i| ((i * 13 % 7) as f32 - 3.0) / 3.0).collect();
+            let mut acts = BatchActs::default();
+            let out = forward_batch(Isa::Portable, &layout, &params, &x, &mut acts, Par::Seq).to_vec();
+            let mut grad = vec![0.0; layout.len];
+            backward_batch(&layout, &params, &acts, &g_out, &mut grad, &mut BatchGrads::default(), Par::Seq);
+
+            let mut sum = vec![0.0f32; layout.len];
+            for r in 0..rows {
+                let mut a = Activations::new(&layout);
+                let o = forward(Isa::Portable, &layout, &params, &x[r * 7..(r + 1) * 7], &mut a).to_vec();
+                for (p, q) in o.iter().zip(&out[r * 3..(r + 1) * 3]) {
+                    assert!((p - q).abs() < 1e-5, "ln={ln} row {r}: {p} vs {q}");
+                }
+                let mut g = vec![0.0; layout.len];
+                backward_reference(&layout, &params, &a, &g_out[r * 3..(r + 1) * 3], &mut g);
+                for (s, v) in sum.iter_mut().zip(&g) {
+                    *s += v;
+                }
+            }
+            let ls = layout.log_std.clone().unwrap();
+            for (i, (s, v)) in sum.iter().zip(&grad).enumerate() {
+                if ls.contains(&i) {
+                    continue;
+                }
+                assert!((s - v).abs() < 1e-4 * (1.0 + s.abs()), "ln={ln} grad[{i}]: {s} vs {v}");
+            }
+        }
+    }
+}

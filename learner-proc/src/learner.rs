@@ -1,0 +1,91 @@
+//! The learner a stream runs: a Stream-AC learner (one update per transition) or a batch-PPO baseline
+//! (rollouts of transitions). A plain enum, so the per-transition path stays a direct call.
+
+use std::path::Path;
+
+use common::config::LearnerConfig;
+use common::nn::Arch;
+
+use crate::ppo_stream::PpoStream;
+use crate::{LearnerError, StreamLearner, Transition};
+
+/// Either kind of learner.
+pub enum Learner {
+    /// Stream-AC with ObGD, AdaptiveObGD (±CBP, ±LN) or Adam TD(0).
+    Stream(Box<StreamLearner>),
+    /// Batch PPO fed one transition at a time.
+    Ppo(Box<PpoStream>),
+}
+
+impl Learner {
+    /// The learner `cfg.method` names.
+    pub fn new(cfg: &LearnerConfig, arch: Arch, seed: u64) -> Result<Self, LearnerError> {
+        Ok(if cfg.method.is_ppo() {
+            Learner::Ppo(Box::new(PpoStream::new(cfg, arch, seed)?))
+        } else {
+            Learner::Stream(Box::new(StreamLearner::new(cfg, arch, seed)?))
+        })
+    }
+
+    /// Sample an action for `obs`.
+    pub fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+        match self {
+            Learner::Stream(l) => l.act(obs, out),
+            Learner::Ppo(l) => l.act(obs, out),
+        }
+    }
+
+    /// Learn from one transition; `Err` names a non-finite quantity (never passed on to the world).
+    pub fn learn(&mut self, t: &Transition) -> Result<(), &'static str> {
+        match self {
+            Learner::Stream(l) => {
+                let info = l.update(t);
+                if info.delta.is_finite() { Ok(()) } else { Err("TD error") }
+            }
+            Learner::Ppo(l) => {
+                let v = l.update(t);
+                if v.is_finite() { Ok(()) } else { Err("value") }
+            }
+        }
+    }
+
+    /// The actor's current flat parameters.
+    pub fn actor_params(&mut self) -> &[f32] {
+        match self {
+            Learner::Stream(l) => l.actor_params(),
+            Learner::Ppo(l) => l.actor_params(),
+        }
+    }
+
+    /// Observation-normaliser statistics `(mean, 1/std)`, if the learner normalises.
+    pub fn obs_normalization(&self) -> Option<(Vec<f32>, Vec<f32>)> {
+        match self {
+            Learner::Stream(l) => l.obs_normalization(),
+            Learner::Ppo(_) => None,
+        }
+    }
+
+    /// Transitions learned from.
+    pub fn step_count(&self) -> u64 {
+        match self {
+            Learner::Stream(l) => l.step_count(),
+            Learner::Ppo(l) => l.step_count(),
+        }
+    }
+
+    /// Architecture.
+    pub fn arch(&self) -> Arch {
+        match self {
+            Learner::Stream(l) => l.arch(),
+            Learner::Ppo(l) => l.arch(),
+        }
+    }
+
+    /// Save actor and critic as safetensors.
+    pub fn save(&mut self, path: &Path) -> Result<(), LearnerError> {
+        match self {
+            Learner::Stream(l) => l.save(path),
+            Learner::Ppo(l) => l.save(path),
+        }
+    }
+}

@@ -1,0 +1,127 @@
+//! The batch-PPO adaptation baselines (`ppo`, `ppo-no-warm-start`; spec §5.6) in the stream's shoes:
+//! one world, every transition goes into a 2048-step rollout, and when it is full the learner runs its
+//! PPO epochs before answering (the stream simply waits for that update). Evaluation, snapshots and the
+//! pipeline are the same as for the stream learners.
+//!
+//! Deviation, on purpose: the paper's `batch_ppo_adapt_quad.py` calls `env.reset(seed=seed)` at the
+//! start of every rollout ("as coded", spec §5.6), which replays the same start states every 2048
+//! steps; here the world keeps running its own seeded episode sequence.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use common::config::{LearnerConfig, Method};
+use common::nn::{Arch, log_prob, sample_gaussian, save_checkpoint};
+use common::rng::{Role, StreamRng, rng_for};
+
+use crate::ppo::{Ppo, Rollout, UpdateStats};
+use crate::stream_ac::initial_weights;
+use crate::{LearnerError, Transition};
+
+/// A PPO learner fed one transition at a time.
+pub struct PpoStream {
+    method: Method,
+    seed: u64,
+    ppo: Ppo,
+    rollout: Rollout,
+    /// Action noise (the learner's stream, like the stream learners).
+    rng: StreamRng,
+    /// Minibatch shuffles.
+    shuffle_rng: StreamRng,
+    steps: u64,
+    mean: Vec<f32>,
+    /// The last update's statistics.
+    pub last_update: Option<UpdateStats>,
+}
+
+impl PpoStream {
+    /// A PPO learner for `cfg` (its `ppo` table over the method's paper values).
+    pub fn new(cfg: &LearnerConfig, arch: Arch, seed: u64) -> Result<Self, LearnerError> {
+        if !cfg.method.is_ppo() {
+            return Err(LearnerError::Arch(format!("method {} is not batch PPO", cfg.method.name())));
+        }
+        let (actor, critic) = initial_weights(cfg, &arch, seed)?;
+        let ppo_cfg = cfg.ppo_config();
+        let rollout = Rollout::new(1, ppo_cfg.num_steps, arch.obs_dim, arch.act_dim);
+        Ok(Self {
+            method: cfg.method,
+            seed,
+            ppo: Ppo::new(ppo_cfg, arch, actor, critic, 1),
+            rollout,
+            rng: rng_for(seed, Role::Learner, 0),
+            shuffle_rng: rng_for(seed, Role::Ppo, 0),
+            steps: 0,
+            mean: vec![0.0; arch.act_dim],
+            last_update: None,
+        })
+    }
+
+    /// Sample an action for `obs` from the current policy.
+    pub fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+        self.mean.copy_from_slice(self.ppo.means(obs));
+        let log_std = self.ppo.log_std().to_vec();
+        sample_gaussian(&self.mean, &log_std, &mut self.rng, out);
+    }
+
+    /// Store one transition; when the rollout is full, run the PPO update. Returns V(s) (a finite
+    /// check for the caller).
+    pub fn update(&mut self, t: &Transition) -> f32 {
+        let arch = self.ppo.arch;
+        let (o, a) = (arch.obs_dim, arch.act_dim);
+        let i = self.rollout.len;
+        // Behaviour log-probability and value under the current weights (no update happened since
+        // the action was sampled, except in overlapped mode at a rollout boundary).
+        let mean = self.ppo.means(t.obs).to_vec();
+        let logp = log_prob(&mean, self.ppo.log_std(), t.action) as f32;
+        let value = self.ppo.values(t.obs)[0];
+        let r = &mut self.rollout;
+        r.obs[i * o..(i + 1) * o].copy_from_slice(t.obs);
+        r.actions[i * a..(i + 1) * a].copy_from_slice(t.action);
+        r.logprobs[i] = logp;
+        r.values[i] = value;
+        r.rewards[i] = t.reward;
+        r.dones[i] = t.terminated || t.truncated;
+        let bootstrap = t.truncated && !t.terminated && self.ppo.cfg.bootstrap_truncated;
+        r.final_values[i] = if bootstrap { self.ppo.values(t.next_obs)[0] } else { 0.0 };
+        r.len += 1;
+        self.steps += 1;
+        if self.rollout.is_full() {
+            let next_value = self.ppo.values(t.next_obs)[0];
+            self.last_update = Some(self.ppo.update(&self.rollout, &[next_value], &mut self.shuffle_rng));
+            self.rollout.len = 0;
+        }
+        value
+    }
+
+    /// Current actor parameters.
+    pub fn actor_params(&self) -> &[f32] {
+        &self.ppo.state.actor
+    }
+
+    /// Current critic parameters.
+    pub fn critic_params(&self) -> &[f32] {
+        &self.ppo.state.critic
+    }
+
+    /// Transitions learned from (stored).
+    pub fn step_count(&self) -> u64 {
+        self.steps
+    }
+
+    /// Architecture.
+    pub fn arch(&self) -> Arch {
+        self.ppo.arch
+    }
+
+    /// Save actor and critic (same format as the stream learners).
+    pub fn save(&self, path: &Path) -> Result<(), LearnerError> {
+        let meta = BTreeMap::from([
+            ("streamrl.method".to_string(), self.method.name().to_string()),
+            ("streamrl.seed".to_string(), self.seed.to_string()),
+            ("streamrl.step".to_string(), self.steps.to_string()),
+            ("streamrl.arch_id".to_string(), format!("{:#018x}", self.ppo.arch.id())),
+        ]);
+        save_checkpoint(path, &self.ppo.arch, &self.ppo.state.actor, Some(&self.ppo.state.critic), &meta)?;
+        Ok(())
+    }
+}
