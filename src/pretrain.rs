@@ -10,7 +10,9 @@
 //! command continues an interrupted run from there. Checkpoint iterations are episode boundaries: every
 //! world starts a new episode there (a truncation bootstrapped with V, like a time limit) whether or not
 //! the run is ever interrupted, so the physics state never has to be saved and an interrupted-then-resumed
-//! run ends with exactly the weights of an uninterrupted one.
+//! run ends with exactly the weights of an uninterrupted one. Only `total_steps` may differ between
+//! sessions (nothing anneals with the run length), so a finished run can be extended; the extension
+//! starts every world on a new episode.
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
@@ -112,15 +114,25 @@ fn save_state(cfg: &PretrainConfig, ppo: &Ppo, resume: &Resume) -> anyhow::Resul
     Ok(())
 }
 
+/// Whether a saved run's config is `cfg` up to `total_steps`: nothing anneals with the run length, so
+/// a run may be extended or shortened between sessions without changing the steps already taken.
+fn same_run(saved: &str, cfg: &PretrainConfig) -> bool {
+    toml::from_str::<PretrainConfig>(saved).is_ok_and(|mut s| {
+        s.total_steps = cfg.total_steps;
+        s.to_toml() == cfg.to_toml()
+    })
+}
+
 fn load_state(cfg: &PretrainConfig, path: &Path) -> anyhow::Result<(PpoState, Resume)> {
     let (mut t, meta) = load_tensors(path)?;
     let resume: Resume = serde_json::from_str(
         meta.get("streamrl.pretrain").with_context(|| format!("{}: not a pretraining state", path.display()))?,
     )
     .with_context(|| format!("{}: malformed pretraining state", path.display()))?;
-    if resume.config != cfg.to_toml() {
+    if !same_run(&resume.config, cfg) {
         bail!(
-            "{} was written by a run with another config; delete it to start over, or restore that config",
+            "{} was written by a run with another config; delete it to start over, or restore that config \
+             (only total_steps may change between sessions)",
             path.display()
         );
     }
@@ -253,8 +265,9 @@ fn train(cfg: &PretrainConfig, opts: &Options, threads: usize) -> anyhow::Result
     let mut session_iterations = 0u64;
     let mut last_line = Instant::now();
     while resume.iterations < total_iterations {
-        if resume.iterations.is_multiple_of(cfg.checkpoint_every) {
-            // Episode boundary at every checkpoint iteration (see the module docs).
+        if session_iterations == 0 || resume.iterations.is_multiple_of(cfg.checkpoint_every) {
+            // Episode boundary at every checkpoint iteration (see the module docs), and at the start of
+            // a session (a run extended past its last iteration resumes off a boundary).
             worlds.reset_all(obs_dim);
         }
         // Collect.
@@ -282,7 +295,9 @@ fn train(cfg: &PretrainConfig, opts: &Options, threads: usize) -> anyhow::Result
                 .map(|(((env, rng), o), a)| {
                     let out = env.step(a);
                     let done = out.terminated || out.truncated;
-                    let final_obs = (out.truncated && !out.terminated).then(|| env.obs().to_vec());
+                    // Which episode ends bootstrap from V(final observation) (PpoConfig docs).
+                    let boot = if out.terminated { ppo_cfg.bootstrap_terminated } else { ppo_cfg.bootstrap_truncated };
+                    let final_obs = (done && boot).then(|| env.obs().to_vec());
                     if done {
                         o.copy_from_slice(env.reset(rng));
                     } else {
@@ -297,9 +312,9 @@ fn train(cfg: &PretrainConfig, opts: &Options, threads: usize) -> anyhow::Result
                     }
                 })
                 .collect();
-            // Time-limit truncations bootstrap from V(final observation), batched.
+            // Bootstrapped episode ends take V(final observation), batched.
             let trunc: Vec<usize> = (0..n).filter(|&e| stepped[e].final_obs.is_some()).collect();
-            if !trunc.is_empty() && ppo_cfg.bootstrap_truncated {
+            if !trunc.is_empty() {
                 let finals: Vec<f32> = trunc.iter().flat_map(|&e| stepped[e].final_obs.clone().unwrap()).collect();
                 let v = ppo.values(&finals).to_vec();
                 for (k, &e) in trunc.iter().enumerate() {
@@ -310,7 +325,7 @@ fn train(cfg: &PretrainConfig, opts: &Options, threads: usize) -> anyhow::Result
                 let i = base + e;
                 rollout.rewards[i] = s.reward;
                 rollout.dones[i] = s.terminated || s.truncated;
-                if s.final_obs.is_none() || !ppo_cfg.bootstrap_truncated {
+                if s.final_obs.is_none() {
                     rollout.final_values[i] = 0.0;
                 }
                 worlds.ep_return[e] += s.reward as f64;

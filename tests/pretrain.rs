@@ -90,6 +90,16 @@ fn interrupted_then_resumed_pretraining_matches_an_uninterrupted_run() {
     assert_eq!(sidecar["steps"], 640);
     assert_eq!(sidecar["eval_episodes"], 2);
 
+    // A finished run can be extended: only total_steps may change, and it continues from its end.
+    let text = std::fs::read_to_string(&whole).unwrap().replace("total_steps = 640", "total_steps = 1280");
+    std::fs::write(&whole, text).unwrap();
+    let r = pretrain(&whole, &[]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success() && err.contains("resuming whole from iteration 10"), "{err}");
+    let c = load_checkpoint(&dir.join("whole/policy.safetensors"), &arch).unwrap();
+    assert_eq!(c.metadata.get("streamrl.step").map(String::as_str), Some("1280"));
+    assert_ne!(c.actor, a.actor, "the extension did not train");
+
     // A changed config refuses the old state instead of silently mixing runs.
     let text = std::fs::read_to_string(&parts).unwrap().replace("update_epochs = 2", "update_epochs = 3");
     std::fs::write(&parts, text).unwrap();

@@ -599,12 +599,17 @@ pub struct PpoConfig {
     pub target_kl: Option<f32>,
     /// Bootstrap time-limit truncations with V(final observation); otherwise they count as terminal.
     pub bootstrap_truncated: bool,
+    /// Bootstrap terminations (success, fail) with V(final observation) too, as ManiSkill-style PPO
+    /// does: its vector env marks every finished episode in `_final_info` (= terminated | truncated),
+    /// and the PPO script adds V(final_observation) for all of them. Without it, a success that ends
+    /// the episode is worth 0 while staying just outside the goal keeps earning reward.
+    pub bootstrap_terminated: bool,
 }
 
 impl PpoConfig {
     /// SEED `batch_ppo_pretrain.py` (spec §5.1 phase 1): lr 3e-4, 16-step rollouts, 32 minibatches,
-    /// 8 epochs, clip 0.2, no value clipping, ent 0, vf 0.5, grad-norm 0.5, target KL 0.1, truncations
-    /// bootstrapped.
+    /// 8 epochs, clip 0.2, no value clipping, ent 0, vf 0.5, grad-norm 0.5, target KL 0.1; every
+    /// episode end bootstrapped with V(final observation) (see [`PpoConfig::bootstrap_terminated`]).
     pub fn pretrain() -> Self {
         Self {
             lr: 3e-4,
@@ -622,6 +627,7 @@ impl PpoConfig {
             max_grad_norm: 0.5,
             target_kl: Some(0.1),
             bootstrap_truncated: true,
+            bootstrap_terminated: true,
         }
     }
 
@@ -638,6 +644,7 @@ impl PpoConfig {
             target_kl: None,
             clip_vloss: false,
             bootstrap_truncated: false,
+            bootstrap_terminated: false,
             ..Self::pretrain()
         }
     }
@@ -654,6 +661,7 @@ impl PpoConfig {
             target_kl: Some(0.015),
             clip_vloss: true,
             bootstrap_truncated: true,
+            bootstrap_terminated: false,
             ..Self::pretrain()
         }
     }
@@ -743,6 +751,9 @@ pub struct PpoSettings {
     /// See [`PpoConfig::bootstrap_truncated`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bootstrap_truncated: Option<bool>,
+    /// See [`PpoConfig::bootstrap_terminated`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bootstrap_terminated: Option<bool>,
 }
 
 impl PpoSettings {
@@ -764,6 +775,7 @@ impl PpoSettings {
         self.max_grad_norm.get_or_insert(p.max_grad_norm);
         self.target_kl.get_or_insert(p.target_kl.unwrap_or(0.0));
         self.bootstrap_truncated.get_or_insert(p.bootstrap_truncated);
+        self.bootstrap_terminated.get_or_insert(p.bootstrap_terminated);
     }
 
     /// The settings over `preset`.
@@ -786,6 +798,7 @@ impl PpoSettings {
             max_grad_norm: s.max_grad_norm.unwrap_or(preset.max_grad_norm),
             target_kl: s.target_kl.filter(|k| *k > 0.0),
             bootstrap_truncated: s.bootstrap_truncated.unwrap_or(preset.bootstrap_truncated),
+            bootstrap_terminated: s.bootstrap_terminated.unwrap_or(preset.bootstrap_terminated),
         }
     }
 }

@@ -81,7 +81,8 @@ impl PpoStream {
         r.values[i] = value;
         r.rewards[i] = t.reward;
         r.dones[i] = t.terminated || t.truncated;
-        let bootstrap = t.truncated && !t.terminated && self.ppo.cfg.bootstrap_truncated;
+        let cfg = &self.ppo.cfg;
+        let bootstrap = if t.terminated { cfg.bootstrap_terminated } else { t.truncated && cfg.bootstrap_truncated };
         r.final_values[i] = if bootstrap { self.ppo.values(t.next_obs)[0] } else { 0.0 };
         r.len += 1;
         self.steps += 1;
