@@ -79,6 +79,16 @@ pub enum WireError {
         /// Offending bits.
         bits: u32,
     },
+    /// A value outside its range.
+    #[error("{message}: {field} is {got}, expected a value in [0, 1]")]
+    Range {
+        /// Message type.
+        message: &'static str,
+        /// The field.
+        field: &'static str,
+        /// The value received.
+        got: f64,
+    },
 }
 
 fn check_finite(message: &'static str, field: &'static str, v: &[f32]) -> Result<(), WireError> {
@@ -355,11 +365,23 @@ pub struct EvalReport {
 }
 
 impl EvalReport {
-    /// Protocol and finiteness checks.
+    /// Protocol, finiteness and consistency checks (successes ≤ episodes, success rate in [0, 1]).
     pub fn validate(&self) -> Result<(), WireError> {
         const M: &str = "EvalReport";
         check_protocol(M, self.protocol)?;
-        check_finite(M, "metrics", &[self.success_rate, self.mean_return, self.mean_length, self.wall_seconds])
+        check_finite(M, "metrics", &[self.success_rate, self.mean_return, self.mean_length, self.wall_seconds])?;
+        if self.successes > self.episodes {
+            return Err(WireError::Dimension {
+                message: M,
+                field: "successes",
+                got: self.successes as u64,
+                expected: self.episodes as u64,
+            });
+        }
+        if !(0.0..=1.0).contains(&self.success_rate) {
+            return Err(WireError::Range { message: M, field: "success_rate", got: self.success_rate as f64 });
+        }
+        Ok(())
     }
 }
 
