@@ -24,12 +24,12 @@ use common::config::{RunConfig, SCENARIO_PRESETS, ScenarioConfig, preset_perturb
 #[derive(Debug, thiserror::Error)]
 pub enum MetricsError {
     /// Missing file, bad CSV or a value of the wrong type (the `csv` message names line and field).
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Csv {
         /// File concerned.
         path: PathBuf,
-        /// Underlying error.
-        source: csv::Error,
+        /// Underlying error (in the message, so not also a `source()`: `{:#}` would print it twice).
+        error: csv::Error,
     },
     /// A success rate outside [0, 1] (or not a number).
     #[error("{path}: line {line}: success_rate {value} is not in [0, 1]")]
@@ -76,7 +76,7 @@ pub struct EvalRow {
 
 /// Read an `eval.csv`: every row, checked for increasing steps and success rates in [0, 1].
 pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, MetricsError> {
-    let csv_err = |source| MetricsError::Csv { path: path.to_path_buf(), source };
+    let csv_err = |error| MetricsError::Csv { path: path.to_path_buf(), error };
     let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_path(path).map_err(csv_err)?;
     let mut rows: Vec<EvalRow> = Vec::new();
     for record in reader.deserialize() {

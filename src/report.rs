@@ -2,9 +2,10 @@
 //! learning curves in the style of its Fig. 3, from a sweep's run directories.
 //!
 //! Runs are found as `<dir>/<experiment>/<seed>/` with a resolved `config.toml`, a `run.json` and an
-//! `eval.csv`; only runs whose `run.json` says `complete` count (the others are listed in the tables'
-//! notes). A run's row is its method (the paper's names and order, [`ROWS`]) or, for evaluate-only runs
-//! ([`crate::evaluate`]), "Pretrained Policy" / "Pretrained Policy (with LN)"; its column is its
+//! `eval.csv`; only runs whose `run.json` says `complete` and whose `eval.csv` has every evaluation the
+//! config schedules count (the others are listed in the tables' notes). A run's row is its method (the
+//! paper's names and order, [`ROWS`]) or, for evaluate-only runs ([`crate::evaluate`]), "Pretrained
+//! Policy" / "Pretrained Policy (with LN)"; its column is its
 //! scenario, recovered from the resolved perturbations ([`metrics::scenario_name`]). Per run the
 //! metrics are taken over M1 ([`metrics::adaptation_window`]); per cell they are averaged over seeds
 //! (mean ± population std).
@@ -144,6 +145,12 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
     let cfg_path = dir.join("config.toml");
     let cfg = RunConfig::from_toml(&std::fs::read_to_string(&cfg_path)?, &cfg_path)?;
     let evals = metrics::read_eval_csv(&dir.join("eval.csv"))?;
+    // A rerun into the directory of a complete run that died without writing run.json leaves the old
+    // run.json beside a partial eval.csv: count a run only with all its evaluations (as the sweep does).
+    let expected = if evaluate_only { vec![evaluate::evaluation_step(&cfg)] } else { cfg.eval.eval_steps(cfg.steps) };
+    if evals.iter().map(|e| e.step).ne(expected.iter().copied()) {
+        bail!("eval.csv has {} of {} evaluations", evals.len(), expected.len());
+    }
     let start = metrics::scenario_start(&cfg.scenario);
     let metrics = RunMetrics::of(metrics::adaptation_window(&evals, start, window));
     Ok(Some(RunRecord {
@@ -155,6 +162,24 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
         evals,
         metrics,
     }))
+}
+
+/// The row of each run, with the experiment name added to the label where two experiments share a
+/// (row, scenario) cell, so that they are never averaged as if they were seeds (tables and curves alike).
+fn distinct_rows(runs: &[RunRecord]) -> Vec<RowKey> {
+    let mut experiments: BTreeMap<(&RowKey, &str), BTreeSet<&str>> = BTreeMap::new();
+    for r in runs {
+        experiments.entry((&r.row, r.scenario)).or_default().insert(&r.cfg.experiment);
+    }
+    runs.iter()
+        .map(|r| {
+            let mut row = r.row.clone();
+            if experiments[&(&r.row, r.scenario)].len() > 1 {
+                row.label = format!("{} [{}]", row.label, r.cfg.experiment);
+            }
+            row
+        })
+        .collect()
 }
 
 /// One cell of the tables: a (row, scenario) over seeds.
@@ -188,17 +213,9 @@ impl Tables {
     /// learning rates) would be averaged as if they were seeds, so such rows get the experiment name
     /// added to their label instead.
     pub fn new(runs: &[RunRecord]) -> Self {
-        let mut experiments: BTreeMap<(RowKey, &str), BTreeSet<&str>> = BTreeMap::new();
-        for r in runs {
-            experiments.entry((r.row.clone(), r.scenario)).or_default().insert(&r.cfg.experiment);
-        }
         let mut values: BTreeMap<(RowKey, &'static str), Vec<(u64, RunMetrics)>> = BTreeMap::new();
         let mut empty_windows = Vec::new();
-        for r in runs {
-            let mut row = r.row.clone();
-            if experiments[&(r.row.clone(), r.scenario)].len() > 1 {
-                row.label = format!("{} [{}]", row.label, r.cfg.experiment);
-            }
+        for (r, row) in runs.iter().zip(distinct_rows(runs)) {
             match r.metrics {
                 Some(m) => values.entry((row, r.scenario)).or_default().push((r.cfg.seed, m)),
                 None => empty_windows.push(r.dir.display().to_string()),
@@ -446,28 +463,29 @@ pub struct Panel {
 
 /// The curves of the learning runs, one panel per scenario. Runs whose scenario starts elsewhere than
 /// the panel's boundary (batch PPO without warm start starts its change at step 0) are shifted so that
-/// their change lines up with the boundary.
+/// their change lines up with the boundary. Two experiments of one method in one scenario are two curves,
+/// labelled as in the tables.
 pub fn panels(runs: &[RunRecord]) -> Vec<Panel> {
-    let mut by_scenario: BTreeMap<(usize, String), Vec<&RunRecord>> = BTreeMap::new();
-    for r in runs.iter().filter(|r| !r.row.evaluate_only) {
-        by_scenario.entry(scenario_label(r.scenario)).or_default().push(r);
+    let mut by_scenario: BTreeMap<(usize, String), Vec<(&RunRecord, RowKey)>> = BTreeMap::new();
+    for (r, row) in runs.iter().zip(distinct_rows(runs)).filter(|(r, _)| !r.row.evaluate_only) {
+        by_scenario.entry(scenario_label(r.scenario)).or_default().push((r, row));
     }
     let mut out = Vec::new();
     for (_, rs) in by_scenario {
         let mut starts: BTreeMap<u64, usize> = BTreeMap::new();
-        for r in &rs {
+        for (r, _) in &rs {
             if let Some(s) = r.start {
                 *starts.entry(s).or_default() += 1;
             }
         }
         let boundary = starts.into_iter().max_by_key(|&(s, n)| (n, s)).map(|(s, _)| s);
         let mut by_row: BTreeMap<RowKey, BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
-        for r in &rs {
+        for (r, row) in &rs {
             let shift = match (boundary, r.start) {
                 (Some(b), Some(s)) => b as i128 - s as i128,
                 _ => 0,
             };
-            let series = by_row.entry(r.row.clone()).or_default();
+            let series = by_row.entry(row.clone()).or_default();
             for e in &r.evals {
                 let x = (e.step as i128 + shift).max(0) as u64;
                 series.entry(x).or_default().push(e.success_rate);
@@ -486,7 +504,7 @@ pub fn panels(runs: &[RunRecord]) -> Vec<Panel> {
                     .collect(),
             })
             .collect();
-        out.push(Panel { scenario: rs[0].scenario, boundary, curves });
+        out.push(Panel { scenario: rs[0].0.scenario, boundary, curves });
     }
     out
 }
@@ -509,6 +527,9 @@ fn row_color(row: &RowKey) -> RGBColor {
 }
 
 const FONT: &str = "sans-serif";
+/// Bottom of the success-rate axis: a little room below 0 so that a curve at 0 is not hidden under the
+/// x axis.
+const Y_MIN: f64 = -0.025;
 static FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
 fn register_font() -> anyhow::Result<()> {
@@ -558,6 +579,28 @@ fn legend_layout(labels: &[(String, RGBColor)], width: u32, text_w: &dyn Fn(&str
     out
 }
 
+const LEGEND_FONT_SIZE: f64 = 21.0;
+
+/// Width of a legend label in pixels (the bundled font's metrics, the same for every backend).
+fn legend_text_width(text: &str) -> u32 {
+    (FONT, LEGEND_FONT_SIZE).into_font().box_size(text).map_or(200, |s| s.0)
+}
+
+/// The legend: every curve's row once, in table order, with its colour. A method has one colour; further
+/// rows of the same method (two experiments of it) get darker shades of it.
+fn legend_entries(panels: &[Panel]) -> Vec<(RowKey, RGBColor)> {
+    let rows: BTreeSet<&RowKey> = panels.iter().flat_map(|p| p.curves.iter().map(|c| &c.row)).collect();
+    let mut labels: Vec<(RowKey, RGBColor)> = Vec::new();
+    for row in rows {
+        let k = labels.iter().filter(|(r, _)| r.rank == row.rank).count() as f64;
+        let RGBColor(r, g, b) = row_color(row);
+        let f = 1.0 - 0.7 * (1.0 - 0.6f64.powf(k));
+        let shade = |c: u8| (c as f64 * f).round() as u8;
+        labels.push((row.clone(), RGBColor(shade(r), shade(g), shade(b))));
+    }
+    labels
+}
+
 fn draw_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[Panel], cols: usize) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
@@ -565,30 +608,25 @@ where
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing the curves: {e}");
     root.fill(&WHITE).map_err(e)?;
     let (w, h) = root.dim_in_pixel();
-    let mut labels: Vec<(RowKey, RGBColor)> = Vec::new();
-    for p in panels {
-        for c in &p.curves {
-            if !labels.iter().any(|(r, _)| *r == c.row) {
-                labels.push((c.row.clone(), row_color(&c.row)));
-            }
-        }
-    }
-    labels.sort_by(|a, b| a.0.cmp(&b.0));
-    let legend_font = (FONT, 21).into_font();
+    let labels = legend_entries(panels);
+    let color_of = |row: &RowKey| labels.iter().find(|(r, _)| r == row).map_or(BLACK, |(_, c)| *c);
+    let legend_font = (FONT, LEGEND_FONT_SIZE).into_font();
     let named: Vec<(String, RGBColor)> = labels.iter().map(|(r, c)| (r.label.clone(), *c)).collect();
-    let layout =
-        legend_layout(&named, w, &|t| root.estimate_text_size(t, &legend_font.clone().into()).map_or(200, |s| s.0));
+    let layout = legend_layout(&named, w, &legend_text_width);
     let lines = layout.iter().map(|(l, _, _)| l + 1).max().unwrap_or(1);
     let (title, rest) = root.split_vertically(70);
     let (body, legend) = rest.split_vertically(h - 70 - legend_h(lines));
     let centered = |size: u32| TextStyle::from((FONT, size).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
-    title
-        .draw(&Text::new(
-            "Success rate over the stream: mean ± std over seeds (dashed line: the change)",
-            (w as i32 / 2, 36),
-            centered(27),
-        ))
-        .map_err(e)?;
+    // One line when it fits (two or more panels); a title and a subtitle on a single panel's width.
+    let (head, tail) = ("Success rate over the stream", "mean ± std over seeds (dashed line: the change)");
+    let one_line = format!("{head}: {tail}");
+    let title_font = (FONT, 27).into_font();
+    if root.estimate_text_size(&one_line, &title_font.into()).is_ok_and(|s| s.0 + 40 <= w) {
+        title.draw(&Text::new(one_line, (w as i32 / 2, 36), centered(27))).map_err(e)?;
+    } else {
+        title.draw(&Text::new(head, (w as i32 / 2, 22), centered(27))).map_err(e)?;
+        title.draw(&Text::new(tail, (w as i32 / 2, 53), centered(21))).map_err(e)?;
+    }
     let rows = panels.len().div_ceil(cols).max(1);
     for (panel, area) in panels.iter().zip(body.split_evenly((rows, cols))) {
         let x_max =
@@ -605,7 +643,7 @@ where
             .margin_bottom(8)
             .x_label_area_size(64)
             .y_label_area_size(76)
-            .build_cartesian_2d(0f64..x_max, 0f64..1.1f64)
+            .build_cartesian_2d(0f64..x_max, Y_MIN..1.1f64)
             .map_err(e)?;
         let x_fmt = |v: &f64| if x_max < 0.1 { format!("{:.0}k", v * 1e3) } else { format!("{v:.2}") };
         let x_desc = if x_max < 0.1 { "stream step (thousands)" } else { "stream step (millions)" };
@@ -616,7 +654,7 @@ where
             .x_labels(6)
             .y_labels(6)
             .x_label_formatter(&x_fmt)
-            .y_label_formatter(&|v| if *v <= 1.0 + 1e-9 { format!("{v:.1}") } else { String::new() })
+            .y_label_formatter(&|v| if (-1e-9..=1.0 + 1e-9).contains(v) { format!("{v:.1}") } else { String::new() })
             .label_style((FONT, 18))
             .axis_desc_style((FONT, 21))
             .light_line_style(RGBColor(235, 235, 235))
@@ -624,7 +662,7 @@ where
             .draw()
             .map_err(e)?;
         for c in &panel.curves {
-            let color = row_color(&c.row);
+            let color = color_of(&c.row);
             let x = |s: u64| s as f64 / 1e6;
             let upper = c.points.iter().map(|p| (x(p.0), (p.1 + p.2).min(1.0)));
             let lower = c.points.iter().rev().map(|p| (x(p.0), (p.1 - p.2).max(0.0)));
@@ -637,7 +675,7 @@ where
         if let Some(b) = panel.boundary {
             let bx = b as f64 / 1e6;
             let style = ShapeStyle::from(&BLACK.mix(0.65)).stroke_width(2);
-            chart.draw_series(DashedLineSeries::new(vec![(bx, 0.0), (bx, 1.1)], 9, 6, style)).map_err(e)?;
+            chart.draw_series(DashedLineSeries::new(vec![(bx, Y_MIN), (bx, 1.1)], 9, 6, style)).map_err(e)?;
             // Above y = 1, where no curve or band can be, so the labels never cover data.
             let grey = BLACK.mix(0.75);
             let label = |pos| TextStyle::from((FONT, 18).into_font()).color(&grey).pos(Pos::new(pos, VPos::Center));
@@ -677,14 +715,11 @@ pub fn plot_curves(panels: &[Panel], png: &Path, svg: &Path) -> anyhow::Result<(
         bail!("no learning runs to plot");
     }
     register_font()?;
-    let mut n_labels = BTreeSet::new();
-    for p in panels {
-        n_labels.extend(p.curves.iter().map(|c| c.row.clone()));
-    }
-    // One legend line holds about four labels per panel width; the exact wrap is computed when drawing.
+    // The legend's height comes from the same wrap draw_figure computes.
     let (w, _, cols) = figure_size(panels.len(), 1);
-    let lines = (n_labels.len() as u32).div_ceil(((w / 760) * 3).max(3));
-    let (w, h, _) = figure_size(panels.len(), lines.max(1));
+    let named: Vec<(String, RGBColor)> = legend_entries(panels).into_iter().map(|(r, c)| (r.label, c)).collect();
+    let lines = legend_layout(&named, w, &legend_text_width).iter().map(|(l, _, _)| l + 1).max();
+    let (w, h, _) = figure_size(panels.len(), lines.unwrap_or(1));
     draw_figure(BitMapBackend::new(png, (w, h)).into_drawing_area(), panels, cols)
         .with_context(|| format!("writing {}", png.display()))?;
     draw_figure(SVGBackend::new(svg, (w, h)).into_drawing_area(), panels, cols)
@@ -824,9 +859,17 @@ mod tests {
         let mut b = record("obgd", "broken-leg", 0, &[0.0, 0.0, 0.0, 0.1, 0.1], false);
         a.cfg.experiment = "obgd-lr1".into();
         b.cfg.experiment = "obgd-lr2".into();
-        let t = Tables::new(&[a, b]);
+        let runs = [a, b];
+        let t = Tables::new(&runs);
         let labels: Vec<&str> = t.rows.iter().map(|r| r.label.as_str()).collect();
         assert_eq!(labels, ["ObGD [obgd-lr1]", "ObGD [obgd-lr2]"]);
+        // The curves keep them apart too (not averaged as two seeds), each with its own colour.
+        let p = panels(&runs);
+        let curves: Vec<(&str, f64)> = p[0].curves.iter().map(|c| (c.row.label.as_str(), c.points[4].1)).collect();
+        assert_eq!(curves, [("ObGD [obgd-lr1]", 0.5), ("ObGD [obgd-lr2]", 0.1)]);
+        let legend = legend_entries(&p);
+        assert_eq!(legend.len(), 2);
+        assert_ne!(legend[0].1, legend[1].1);
     }
 
     #[test]

@@ -60,6 +60,13 @@ impl RunDir {
         if lock.try_lock().is_err() {
             bail!("{} is in use by another streamrl run", dir.display());
         }
+        // A previous run's status must not outlive it: until this run finishes, the directory says so.
+        match std::fs::remove_file(dir.join("run.json")) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e).with_context(|| format!("removing the old {}", dir.join("run.json").display()));
+            }
+            _ => {}
+        }
         let mut f = File::create(dir.join("config.toml"))?;
         writeln!(f, "# Resolved config of this run (every default filled in); streamrl wrote it.")?;
         f.write_all(cfg.to_toml().as_bytes())?;

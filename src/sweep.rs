@@ -51,12 +51,12 @@ use crate::supervisor::{self, Options, RunFailure};
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
     /// The file could not be read.
-    #[error("{path}: cannot read sweep file: {source}")]
+    #[error("{path}: cannot read sweep file: {error}")]
     Io {
         /// The sweep file.
         path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
+        /// Underlying error (in the message, so not also a `source()`: `{:#}` would print it twice).
+        error: std::io::Error,
     },
     /// TOML syntax or schema error (the message names the field and line).
     #[error("{path}: {message}")]
@@ -77,12 +77,12 @@ pub enum SweepError {
         message: String,
     },
     /// A config the sweep names could not be loaded.
-    #[error("{sweep}: {source}")]
+    #[error("{sweep}: {error}")]
     Config {
         /// The sweep file.
         sweep: PathBuf,
-        /// The config's own error (names the config file and field).
-        source: common::config::ConfigError,
+        /// The config's own error (names the config file and field; in the message, not a `source()`).
+        error: common::config::ConfigError,
     },
 }
 
@@ -154,8 +154,7 @@ impl<'de> Deserialize<'de> for Entry {
 impl SweepFile {
     /// Read and check a sweep file.
     pub fn load(path: &Path) -> Result<Self, SweepError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| SweepError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|error| SweepError::Io { path: path.to_path_buf(), error })?;
         Self::from_toml(&text, path)
     }
 
@@ -275,7 +274,7 @@ pub fn plan(sweep: &SweepFile, sweep_path: &Path, out: &Path) -> Result<Vec<Job>
         let mut loaded = Vec::new();
         for (path, seeds) in expanded {
             let cfg = RunConfig::load(&path)
-                .map_err(|source| SweepError::Config { sweep: sweep_path.to_path_buf(), source })?;
+                .map_err(|error| SweepError::Config { sweep: sweep_path.to_path_buf(), error })?;
             loaded.push((path, cfg, seeds));
         }
         let all_seeds: BTreeSet<u64> = loaded.iter().flat_map(|(_, _, s)| s.iter().copied()).collect();
@@ -289,7 +288,7 @@ pub fn plan(sweep: &SweepFile, sweep_path: &Path, out: &Path) -> Result<Vec<Job>
                 if kind == JobKind::Evaluate {
                     cfg = evaluate::evaluation_config(&cfg);
                 }
-                cfg.validate(path).map_err(|source| SweepError::Config { sweep: sweep_path.to_path_buf(), source })?;
+                cfg.validate(path).map_err(|error| SweepError::Config { sweep: sweep_path.to_path_buf(), error })?;
                 let dir = out.join(&cfg.experiment).join(seed.to_string());
                 jobs.push(Job { kind, source: path.clone(), cfg, dir });
             }

@@ -12,12 +12,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("{path}: cannot read config: {source}")]
+    #[error("{path}: cannot read config: {error}")]
     Io {
         /// File that failed.
         path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
+        /// Underlying error (not a `source`, so it is not printed twice).
+        error: std::io::Error,
     },
     /// TOML syntax or schema error (unknown field, wrong type, missing field); the message names the
     /// field and its line.
@@ -880,7 +880,7 @@ impl PretrainConfig {
     /// Read and validate a pretraining config.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+            std::fs::read_to_string(path).map_err(|error| ConfigError::Io { path: path.to_path_buf(), error })?;
         Self::from_toml(&text, path)
     }
 
@@ -1066,7 +1066,7 @@ impl RunConfig {
     /// to the current directory (the project root when run as README shows).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+            std::fs::read_to_string(path).map_err(|error| ConfigError::Io { path: path.to_path_buf(), error })?;
         Self::from_toml(&text, path)
     }
 
