@@ -428,7 +428,9 @@ fn finish(cfg: &PretrainConfig, ppo: &mut Ppo, resume: &Resume, last: UpdateStat
     let sidecar = cfg.output.with_extension("json");
     std::fs::write(&sidecar, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", sidecar.display()))?;
-    tracing::info!("last update: {last:?}");
+    if last.minibatches > 0 {
+        tracing::info!("last update: {last:?}");
+    }
     Ok(summary)
 }
 

@@ -142,5 +142,9 @@ fn ppo_fed_one_transition_at_a_time_learns() {
     let m_loaded = eval.mean(&ck.actor, &obs).to_vec();
     let m_live = eval.mean(l.actor_params(), &obs).to_vec();
     assert_eq!(m_loaded, m_live);
+    // Loaded for another architecture, it is refused with the tensor named.
+    let wider = Arch { hidden: arch.hidden + 1, ..arch };
+    let e = load_checkpoint(&path, &wider).unwrap_err().to_string();
+    assert!(e.contains("fc1.weight") && e.contains("ppo.safetensors"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
