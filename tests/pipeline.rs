@@ -219,6 +219,16 @@ fn kill_child(victim: &str) {
         }
         std::thread::sleep(Duration::from_millis(50));
     };
+    // While it runs, the run's shared memory, service files and their directories are its user's only.
+    let ns = Namespace::for_run_dir(&run_dir);
+    let files = ns.leftover_files();
+    assert!(files.iter().any(|f| f.starts_with("/dev/shm")), "no shared memory found for the run");
+    let dirs = [common::ipc::iox_root(), ns.root_dir()];
+    for f in files.iter().chain(dirs.iter()) {
+        use std::os::unix::fs::MetadataExt;
+        let mode = std::fs::metadata(f).unwrap().mode();
+        assert_eq!(mode & 0o077, 0, "{} has mode {:o}: group or others can access it", f.display(), mode & 0o777);
+    }
     // SAFETY: sending SIGKILL to a child process of this test's run.
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     let killed_at = Instant::now();

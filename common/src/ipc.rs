@@ -39,9 +39,9 @@ pub enum IpcError {
     /// A termination request (SIGTERM/SIGINT) arrived while waiting.
     #[error("interrupted by a termination request")]
     Interrupted,
-    /// Cleaning up the namespace failed.
-    #[error("cleaning up iceoryx2 files {path}: {source}")]
-    Cleanup {
+    /// Preparing or cleaning up the namespace's files failed.
+    #[error("iceoryx2 files {path}: {source}")]
+    Files {
         /// File or directory.
         path: PathBuf,
         /// Underlying error.
@@ -76,8 +76,21 @@ pub struct Namespace {
     pub id: String,
 }
 
-/// Directory under which every namespace keeps its iceoryx2 management files.
-pub const IOX_ROOT: &str = "/tmp/streamrl-iox2";
+/// Directory under which every namespace keeps its iceoryx2 management files: one per user, created
+/// `0700`, so another user can neither read a run's service files nor block its creation.
+pub fn iox_root() -> PathBuf {
+    // SAFETY: getuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::getuid() };
+    PathBuf::from(format!("/tmp/streamrl-iox2-{uid}"))
+}
+
+/// Create `dir` (and missing parents) readable, writable and searchable by this user only.
+fn private_dir(dir: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+    std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir)?;
+    // An existing directory keeps its mode through `create`; make sure it is ours alone.
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
+}
 
 impl Namespace {
     /// The namespace of a run directory: a hash of its absolute path, so a restarted run finds (and
@@ -99,7 +112,7 @@ impl Namespace {
 
     /// Root directory of this namespace's iceoryx2 files.
     pub fn root_dir(&self) -> PathBuf {
-        Path::new(IOX_ROOT).join(&self.id)
+        iox_root().join(&self.id)
     }
 
     /// Prefix of every file this namespace creates (in `/dev/shm` and under the root).
@@ -109,6 +122,11 @@ impl Namespace {
 
     /// iceoryx2 config pointing at this namespace.
     pub fn iox_config(&self) -> Result<Config, IpcError> {
+        // iceoryx2 would create these group-readable; make them private first (its shm files are 0600).
+        let root = self.root_dir();
+        private_dir(&iox_root())
+            .and_then(|_| private_dir(&root))
+            .map_err(|source| IpcError::Files { path: root.clone(), source })?;
         let mut c = Config::default();
         let mut root = self.root_dir().to_string_lossy().into_owned();
         root.push('/');
@@ -151,13 +169,13 @@ impl Namespace {
             match std::fs::remove_file(f) {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(source) => return Err(IpcError::Cleanup { path: f.clone(), source }),
+                Err(source) => return Err(IpcError::Files { path: f.clone(), source }),
             }
         }
         match std::fs::remove_dir_all(self.root_dir()) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(source) => return Err(IpcError::Cleanup { path: self.root_dir(), source }),
+            Err(source) => return Err(IpcError::Files { path: self.root_dir(), source }),
         }
         Ok(files.len())
     }
@@ -171,6 +189,31 @@ impl Namespace {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(iox(format!("create node {name}")))
+            .and_then(|node| {
+                self.make_private()?;
+                Ok(node)
+            })
+    }
+
+    /// Restrict every file of the namespace to its owner. iceoryx2 opens the node's global management
+    /// segment to everyone (0666, for monitoring across users); a run's processes share one user, so
+    /// they need no more than 0600. Files created later (connections, data segments) are 0600 already.
+    pub fn make_private(&self) -> Result<(), IpcError> {
+        use std::os::unix::fs::PermissionsExt;
+        for f in self.leftover_files() {
+            let Ok(meta) = std::fs::metadata(&f) else { continue };
+            let mode = meta.permissions().mode() & 0o777;
+            if mode & 0o077 != 0 {
+                let private = std::fs::Permissions::from_mode(mode & 0o700);
+                match std::fs::set_permissions(&f, private) {
+                    Ok(()) => {}
+                    // Another process of the run may have removed it meanwhile.
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(source) => return Err(IpcError::Files { path: f, source }),
+                }
+            }
+        }
+        Ok(())
     }
 }
 
