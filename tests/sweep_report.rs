@@ -4,38 +4,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::sync::Once;
 
 use common::ipc::Namespace;
 
-fn streamrl() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_streamrl"))
-}
-
-/// The process binaries live next to `streamrl`. `cargo test` builds them only as test harnesses, so
-/// build (or bring up to date) the real executables once per test run; a no-op when they are current.
-/// (The same helper as in tests/pipeline.rs.)
-fn ensure_process_binaries() {
-    static BUILD: Once = Once::new();
-    BUILD.call_once(|| {
-        let dir = streamrl().parent().unwrap().to_path_buf();
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-p", "sim-proc", "-p", "learner-proc", "-p", "eval-proc", "--bins"]);
-        cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
-        if dir.ends_with("release") {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("running cargo build");
-        assert!(status.success(), "building the process binaries failed");
-    });
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("streamrl-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod support;
+use support::{ensure_process_binaries, scratch, streamrl};
 
 /// Run `streamrl <args>` in `cwd`; panics with its stderr unless it succeeds. Returns its stderr.
 fn streamrl_ok(cwd: &Path, args: &[&str]) -> String {
