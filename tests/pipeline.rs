@@ -164,19 +164,34 @@ fn overlapped_mode_matches_in_process_overlapped() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Interrupts (SIGINT: clean shutdown of the whole run) a supervisor still held when dropped.
+struct Interrupt(Option<std::process::Child>);
+
+impl Drop for Interrupt {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            // SAFETY: signalling our own child process.
+            unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+            let _ = child.wait();
+        }
+    }
+}
+
 /// Start a long run, SIGKILL `victim` after it is up, and check the supervisor's reaction.
 fn kill_child(victim: &str) {
     let dir = scratch(&format!("kill-{victim}"));
     let cfg = short_config(&dir, "kill", 5_000_000, false, "");
     let out = dir.join("runs");
     ensure_process_binaries();
-    let mut sup = Command::new(streamrl())
+    let sup = Command::new(streamrl())
         .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    // A failing assertion must not leave a 5M-step run behind: the guard interrupts it on unwind.
+    let mut sup = Interrupt(Some(sup));
     let run_dir = out.join("kill/3");
     let victim_bin = bin(victim);
     // Wait until the stream is flowing (an evaluation after learning was written: eval.csv rows are
@@ -207,13 +222,13 @@ fn kill_child(victim: &str) {
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     let killed_at = Instant::now();
     let status = loop {
-        if let Some(s) = sup.try_wait().unwrap() {
+        if let Some(s) = sup.0.as_mut().unwrap().try_wait().unwrap() {
             break s;
         }
         assert!(killed_at.elapsed() < Duration::from_secs(2), "supervisor still running 2 s after {victim} was killed");
         std::thread::sleep(Duration::from_millis(10));
     };
-    let output = sup.wait_with_output().unwrap();
+    let output = sup.0.take().unwrap().wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!status.success(), "supervisor exited successfully after {victim} was killed");
     assert!(
@@ -251,6 +266,7 @@ fn interrupt_is_a_clean_shutdown() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    let mut sup = Interrupt(Some(sup));
     let run_dir = out.join("int/3");
     let t0 = Instant::now();
     while std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() < 3).unwrap_or(true) {
@@ -258,8 +274,8 @@ fn interrupt_is_a_clean_shutdown() {
         std::thread::sleep(Duration::from_millis(50));
     }
     // SAFETY: SIGINT to our own child, as Ctrl-C would.
-    unsafe { libc::kill(sup.id() as i32, libc::SIGINT) };
-    let output = sup.wait_with_output().unwrap();
+    unsafe { libc::kill(sup.0.as_ref().unwrap().id() as i32, libc::SIGINT) };
+    let output = sup.0.take().unwrap().wait_with_output().unwrap();
     assert_eq!(output.status.code(), Some(130), "{}", String::from_utf8_lossy(&output.stderr));
     assert!(run_dir.join("interrupted.safetensors").exists(), "learner did not save on shutdown");
     let summary = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
