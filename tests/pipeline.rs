@@ -116,23 +116,30 @@ fn three_process_and_in_process_runs_are_identical() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn normalised_observations_reach_eval_identically() {
-    // With `normalize_obs`, snapshots carry the normaliser's statistics; both modes must agree.
-    let dir = scratch("norm");
-    let cfg = short_config(&dir, "norm", 2500, false, "normalize_obs = true\nscale_reward = true");
+/// Run `cfg` three-process and in-process into `dir`; both must succeed with the same deterministic
+/// eval.csv columns and bit-identical final weights. Returns the in-process run directory.
+fn three_process_equals_in_process(dir: &Path, cfg: &Path, run: &str) -> PathBuf {
     let cfg_s = cfg.to_str().unwrap();
     let (out3, out1) = (dir.join("three"), dir.join("one"));
     let r = run_streamrl(&["run", cfg_s, "--out", out3.to_str().unwrap(), "--quiet"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let r = run_streamrl(&["run", cfg_s, "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let (d3, d1) = (out3.join("norm/3"), out1.join("norm/3"));
+    let (d3, d1) = (out3.join(run), out1.join(run));
     assert_eq!(deterministic_columns(&d3.join("eval.csv")), deterministic_columns(&d1.join("eval.csv")));
     assert_eq!(
         std::fs::read(d3.join("final.safetensors")).unwrap(),
         std::fs::read(d1.join("final.safetensors")).unwrap()
     );
+    d1
+}
+
+#[test]
+fn normalised_observations_reach_eval_identically() {
+    // With `normalize_obs`, snapshots carry the normaliser's statistics; both modes must agree.
+    let dir = scratch("norm");
+    let cfg = short_config(&dir, "norm", 2500, false, "normalize_obs = true\nscale_reward = true");
+    three_process_equals_in_process(&dir, &cfg, "norm/3");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -140,18 +147,8 @@ fn normalised_observations_reach_eval_identically() {
 fn overlapped_mode_matches_in_process_overlapped() {
     let dir = scratch("overlap");
     let cfg = short_config(&dir, "ov", 2500, true, "");
-    let cfg_s = cfg.to_str().unwrap();
-    let (out3, out1) = (dir.join("three"), dir.join("one"));
-    let r = run_streamrl(&["run", cfg_s, "--out", out3.to_str().unwrap(), "--quiet"]);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let r = run_streamrl(&["run", cfg_s, "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let (d3, d1) = (out3.join("ov/3"), out1.join("ov/3"));
-    assert_eq!(deterministic_columns(&d3.join("eval.csv")), deterministic_columns(&d1.join("eval.csv")));
-    assert_eq!(
-        std::fs::read(d3.join("final.safetensors")).unwrap(),
-        std::fs::read(d1.join("final.safetensors")).unwrap()
-    );
+    let d1 = three_process_equals_in_process(&dir, &cfg, "ov/3");
+    let out1 = dir.join("one");
     // The one-step policy lag makes overlapped learning differ from lockstep learning.
     let lock = short_config(&dir, "lock", 2500, false, "");
     let r = run_streamrl(&["run", lock.to_str().unwrap(), "--out", out1.to_str().unwrap(), "--quiet", "--in-process"]);

@@ -176,17 +176,23 @@ pub fn save_tensors(
     std::fs::rename(&tmp, path).map_err(io)
 }
 
+/// A safetensors file's bytes and its `__metadata__` map.
+fn read_with_metadata(path: &Path) -> Result<(Vec<u8>, BTreeMap<String, String>), NnError> {
+    let bytes = std::fs::read(path).map_err(|source| NnError::Io { path: path.to_path_buf(), source })?;
+    let (_, header) = SafeTensors::read_metadata(&bytes)
+        .map_err(|e| NnError::Format { path: path.to_path_buf(), message: e.to_string() })?;
+    let metadata = header.metadata().clone().unwrap_or_default().into_iter().collect();
+    Ok((bytes, metadata))
+}
+
 /// Tensors by name, each a flat `f32` vector.
 pub type Tensors = BTreeMap<String, Vec<f32>>;
 
 /// Read every tensor of a safetensors file as a flat `f32` vector, with the metadata.
 pub fn load_tensors(path: &Path) -> Result<(Tensors, BTreeMap<String, String>), NnError> {
     let p = || path.to_path_buf();
-    let bytes = std::fs::read(path).map_err(|source| NnError::Io { path: p(), source })?;
+    let (bytes, metadata) = read_with_metadata(path)?;
     let st = SafeTensors::deserialize(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
-    let (_, header) =
-        SafeTensors::read_metadata(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
-    let metadata: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
     let mut out = BTreeMap::new();
     for (name, view) in st.tensors() {
         if view.dtype() != Dtype::F32 {
@@ -240,11 +246,8 @@ fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), Nn
 /// Read a checkpoint for `arch` (name sets: see the module docs).
 pub fn load_checkpoint(path: &Path, arch: &Arch) -> Result<Checkpoint, NnError> {
     let p = || path.to_path_buf();
-    let bytes = std::fs::read(path).map_err(|source| NnError::Io { path: p(), source })?;
+    let (bytes, metadata) = read_with_metadata(path)?;
     let st = SafeTensors::deserialize(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
-    let (_, header) =
-        SafeTensors::read_metadata(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
-    let metadata: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
 
     let names: Vec<String> = st.names().into_iter().map(str::to_string).collect();
     let prefixed = names.iter().any(|n| n.starts_with("actor_mean."));
