@@ -80,6 +80,7 @@ pub fn run(run: &RunDir) -> anyhow::Result<RunSummary> {
         steps_per_second: 0.0,
         last_success_rate: last_success_rate(&eval_csv),
         mode: MODE.into(),
+        restarts: 0,
     };
     summary.write(&run.dir)?;
     Ok(summary)

@@ -51,7 +51,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
     let publish = move |stream: &mut LearnerStream, latency: &mut Latency| -> anyhow::Result<()> {
         if let Some(h) = stream.snapshot_due() {
             let t0 = Instant::now();
-            snap_tx.send((h, stream.snapshot_payload().to_vec())).context("evaluation thread stopped")?;
+            snap_tx.send((h, stream.snapshot_payload()?.to_vec())).context("evaluation thread stopped")?;
             latency.record("snapshot", t0.elapsed());
         }
         Ok(())
@@ -81,7 +81,8 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
             }
         }
     }
-    let timing = StreamTiming { steps: stream.step_count(), seconds: t_stream.elapsed().as_secs_f64() };
+    let timing =
+        StreamTiming { steps: stream.step_count(), seconds: t_stream.elapsed().as_secs_f64(), resumed_from: 0 };
     drop(publish); // closes the snapshot queue, so the evaluation thread finishes
     let eval_latency = eval_thread.join().map_err(|_| anyhow::anyhow!("evaluation thread panicked"))??;
     progress.finish();
@@ -99,6 +100,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
         steps_per_second: timing.steps_per_second(),
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: "in-process".into(),
+        restarts: 0,
     };
     summary.write(&run.dir)?;
     if interrupted {

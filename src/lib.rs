@@ -10,5 +10,6 @@ pub mod metrics;
 pub mod pretrain;
 pub mod report;
 pub mod run_dir;
+pub mod soak;
 pub mod supervisor;
 pub mod sweep;

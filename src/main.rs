@@ -20,7 +20,11 @@ enum Cmd {
     /// Run one experiment config: sim-proc, learner-proc and eval-proc over shared memory.
     Run {
         /// The experiment config (TOML), e.g. configs/quickstart.toml.
-        config: PathBuf,
+        #[arg(required_unless_present = "resume")]
+        config: Option<PathBuf>,
+        /// Continue an interrupted run from its newest valid checkpoint: `--resume runs/<experiment>/<seed>`.
+        #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["config", "seed", "steps", "in_process", "out"])]
+        resume: Option<PathBuf>,
         /// Override the config's seed.
         #[arg(long)]
         seed: Option<u64>,
@@ -97,6 +101,24 @@ enum Cmd {
         #[arg(long, hide = true)]
         stop_after: Option<u64>,
     },
+    /// Run a config for a long stream and check it stays healthy: samples each process's RSS and CPU,
+    /// steps/s, eval lag, step latency and shared memory into soak.csv; verdict, soak.json, soak.png.
+    Soak {
+        /// The experiment config, e.g. configs/soak/quadruped-adaptive-obgd-ln.toml.
+        config: PathBuf,
+        /// Stream steps.
+        #[arg(long)]
+        steps: u64,
+        /// Seconds between samples.
+        #[arg(long, default_value_t = 5.0)]
+        interval: f64,
+        /// Results root; the run goes to <out>/<experiment>/<seed>/.
+        #[arg(long, default_value = "runs/soak")]
+        out: PathBuf,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Benchmarks (ratios against a baseline measured in the same command).
     Bench {
         #[command(subcommand)]
@@ -161,13 +183,21 @@ fn main() -> ExitCode {
 
 fn real_main() -> anyhow::Result<()> {
     match Cli::parse().command {
-        Cmd::Run { config, seed, steps, in_process, out, spin, quiet } => {
-            let run = RunDir::prepare(&config, &Overrides { seed, steps }, &out)?;
-            eprintln!("streamrl: {} -> {}", config.display(), run.dir.display());
+        Cmd::Run { config, resume, seed, steps, in_process, out, spin, quiet } => {
+            let run = match (&resume, &config) {
+                (Some(dir), _) => RunDir::open(dir)?,
+                (None, Some(config)) => {
+                    let run = RunDir::prepare(config, &Overrides { seed, steps }, &out)?;
+                    eprintln!("streamrl: {} -> {}", config.display(), run.dir.display());
+                    run
+                }
+                (None, None) => unreachable!("clap requires a config without --resume"),
+            };
             let summary = if in_process {
                 in_process::run(&run, !quiet)?
             } else {
-                supervisor::run(&run, &Options { spin, progress: !quiet, bin_dir: None })?
+                let opts = Options { spin, progress: !quiet, bin_dir: None, resume: resume.is_some() };
+                supervisor::run(&run, &opts)?
             };
             eprintln!(
                 "streamrl: {} {} steps in {:.1}s ({:.0} steps/s), last success rate {}; results in {}",
@@ -238,6 +268,24 @@ fn real_main() -> anyhow::Result<()> {
                 s.eval_episodes,
                 s.config.output.display()
             );
+            Ok(())
+        }
+        Cmd::Soak { config, steps, interval, out, quiet } => {
+            if !(interval.is_finite() && interval > 0.0) {
+                anyhow::bail!("--interval: expected a positive number of seconds, got {interval}");
+            }
+            let opts = streamrl::soak::SoakOptions {
+                steps,
+                interval: std::time::Duration::from_secs_f64(interval),
+                out,
+                progress: !quiet,
+            };
+            let (verdict, dir) = streamrl::soak::run(&config, &opts)?;
+            println!("{verdict}");
+            eprintln!("streamrl: soak.csv, soak.json and soak.png in {}", dir.display());
+            if !verdict.pass {
+                anyhow::bail!("the soak missed its targets");
+            }
             Ok(())
         }
         Cmd::Bench { what } => match what {

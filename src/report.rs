@@ -526,13 +526,15 @@ fn row_color(row: &RowKey) -> RGBColor {
     PALETTE[row.rank.min(PALETTE.len() - 1)]
 }
 
-const FONT: &str = "sans-serif";
+/// Family name the bundled font is registered under.
+pub(crate) const FONT: &str = "sans-serif";
 /// Bottom of the success-rate axis: a little room below 0 so that a curve at 0 is not hidden under the
 /// x axis.
 const Y_MIN: f64 = -0.025;
 static FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
-fn register_font() -> anyhow::Result<()> {
+/// Register the bundled font with plotters (once).
+pub(crate) fn register_font() -> anyhow::Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     if *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()) {
         Ok(())

@@ -74,6 +74,30 @@ impl RunDir {
         Ok(Self { cfg, dir, _lock: lock })
     }
 
+    /// Open an existing run directory to continue it (`streamrl run --resume`): its saved config,
+    /// locked. A complete run is refused.
+    pub fn open(dir: &Path) -> anyhow::Result<Self> {
+        let config = dir.join("config.toml");
+        if !config.exists() {
+            bail!("{}: not a run directory (no config.toml)", dir.display());
+        }
+        let cfg = RunConfig::load(&config)?;
+        let lock_path = dir.join("run.lock");
+        let lock = File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
+        if lock.try_lock().is_err() {
+            bail!("{} is in use by another streamrl run", dir.display());
+        }
+        let status = std::fs::read_to_string(dir.join("run.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["status"].as_str().map(str::to_string));
+        if status.as_deref() == Some("complete") {
+            bail!("{} is a complete run; nothing to resume", dir.display());
+        }
+        let _ = std::fs::remove_file(dir.join("run.json"));
+        Ok(Self { cfg, dir: dir.to_path_buf(), _lock: lock })
+    }
+
     /// Path of the saved config.
     pub fn config_path(&self) -> PathBuf {
         self.dir.join("config.toml")
@@ -95,6 +119,8 @@ pub struct RunSummary {
     pub last_success_rate: Option<f32>,
     /// "in-process" or "three-process".
     pub mode: String,
+    /// Times the supervisor restarted the pipeline from a checkpoint (`supervisor.restart`).
+    pub restarts: u32,
 }
 
 impl RunSummary {

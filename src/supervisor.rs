@@ -14,6 +14,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use common::config::RestartPolicy;
 use common::ipc::{self, Namespace, REPORT_BUFFER, names};
 use common::records::StreamTiming;
 use common::wire::{EvalReport, Phase, Status};
@@ -33,6 +34,8 @@ pub struct Options {
     pub progress: bool,
     /// Directory holding the process binaries (default: next to the current executable).
     pub bin_dir: Option<PathBuf>,
+    /// Continue the run from its newest valid checkpoint (`streamrl run --resume`).
+    pub resume: bool,
 }
 
 /// Why a run ended badly.
@@ -45,6 +48,8 @@ pub enum RunFailure {
         name: &'static str,
         /// How it ended.
         status: String,
+        /// Its exit code, if it exited.
+        code: Option<i32>,
         /// Its log file.
         log: String,
         /// The log's last lines.
@@ -53,6 +58,36 @@ pub enum RunFailure {
     /// Ctrl-C / SIGTERM.
     #[error("interrupted; all processes stopped and results flushed")]
     Interrupted,
+}
+
+/// Exit code of learner-proc after a divergence (a non-finite TD error, weight or action): not
+/// restarted, as the same state would diverge again at the same step.
+pub const EXIT_DIVERGED: i32 = 3;
+
+impl RunFailure {
+    /// Whether the restart policy may restart after this failure.
+    fn restartable(&self) -> bool {
+        matches!(self, RunFailure::ChildDied { name, code, .. } if !(*name == "learner-proc" && *code == Some(EXIT_DIVERGED)))
+    }
+}
+
+/// Get a run directory ready to continue from its newest valid checkpoint: pick it (reporting damaged
+/// newer ones), and cut `eval.csv` and `episodes.csv` back to the rows up to its step, so that no row
+/// is lost or written twice. `None`: no usable checkpoint, the run starts from the beginning.
+pub fn prepare_resume(dir: &Path) -> anyhow::Result<Option<u64>> {
+    let newest = common::resume::newest_valid(dir);
+    for s in &newest.skipped {
+        tracing::warn!("{s}; using an older one");
+        eprintln!("streamrl: warning: {s}; using an older one");
+    }
+    let Some(k) = newest.step else {
+        eprintln!("streamrl: no usable checkpoint in {}; starting from the beginning", dir.display());
+        return Ok(None);
+    };
+    let evals = common::records::truncate_rows(&dir.join("eval.csv"), 0, k)?;
+    let episodes = common::records::truncate_rows(&dir.join("episodes.csv"), 1, k)?;
+    eprintln!("streamrl: resuming {} from step {k} ({evals} evaluations, {episodes} episodes kept)", dir.display());
+    Ok(Some(k))
 }
 
 /// Directory of the process binaries.
@@ -124,6 +159,15 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+/// Clean shutdown: the learner first, so it can checkpoint the current step (it makes sim-proc save its
+/// state and stop), then the others.
+fn shut_down(procs: &mut [Proc]) {
+    if let Some(i) = procs.iter().position(|p| p.name == "learner-proc" && p.exit.is_none()) {
+        stop_all(&mut procs[i..i + 1], Duration::from_secs(10));
+    }
+    stop_all(procs, Duration::from_secs(5));
 }
 
 /// Progress display: a bar on a terminal, a line every 10 s otherwise.
@@ -206,8 +250,26 @@ impl Progress {
     }
 }
 
+/// Sees what the supervisor sees while a run goes (`streamrl soak` samples through it).
+pub trait Observer {
+    /// A learner status message.
+    fn status(&mut self, _s: &Status) {}
+    /// An evaluation report.
+    fn eval(&mut self, _r: &EvalReport) {}
+    /// Every poll (≈ 50 Hz) with the live children's names and pids.
+    fn poll(&mut self, _children: &[(&'static str, u32)]) {}
+}
+
+struct NoObserver;
+impl Observer for NoObserver {}
+
 /// Run the three processes of `run` to completion.
 pub fn run(run: &RunDir, opts: &Options) -> anyhow::Result<RunSummary> {
+    run_observed(run, opts, &mut NoObserver)
+}
+
+/// [`run`], telling `observer` what happens.
+pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -> anyhow::Result<RunSummary> {
     let t0 = Instant::now();
     let stop = ipc::termination_flag();
     let ns = Namespace::for_run_dir(&run.dir);
@@ -222,7 +284,35 @@ pub fn run(run: &RunDir, opts: &Options) -> anyhow::Result<RunSummary> {
             bail!("process binary {} not found (build the workspace: cargo build --release)", p.display());
         }
     }
-    let result = supervise(run, opts, &ns, &bins, &stop);
+    let policy = &run.cfg.supervisor;
+    let mut restarts = 0u32;
+    let mut resume = opts.resume;
+    let result = loop {
+        let from = if resume { prepare_resume(&run.dir)? } else { None };
+        match supervise(run, opts, &ns, &bins, &stop, from, observer) {
+            Err(e)
+                if policy.restart == RestartPolicy::OnFailure
+                    && restarts < policy.max_restarts
+                    && e.downcast_ref::<RunFailure>().is_some_and(RunFailure::restartable) =>
+            {
+                restarts += 1;
+                let wait = Duration::from_millis(policy.backoff_ms.saturating_mul(1 << (restarts - 1).min(16)));
+                let first_line = e.to_string().lines().next().unwrap_or_default().to_string();
+                tracing::warn!("{first_line}");
+                eprintln!(
+                    "streamrl: {first_line}\nstreamrl: restart {restarts} of {} in {wait:?}: resuming from the newest checkpoint",
+                    policy.max_restarts
+                );
+                ns.remove_all()?;
+                let t = Instant::now();
+                while t.elapsed() < wait && !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                resume = true;
+            }
+            r => break r,
+        }
+    };
     // Whatever happened, no shared memory of this run stays behind.
     ns.remove_all()?;
     let status = match &result {
@@ -238,8 +328,16 @@ pub fn run(run: &RunDir, opts: &Options) -> anyhow::Result<RunSummary> {
         steps_per_second: timing.map_or(0.0, |t| t.steps_per_second()),
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: "three-process".into(),
+        restarts,
     };
     summary.write(&run.dir)?;
+    if result.is_ok() {
+        // A complete run needs no resume state (final.safetensors has its weights).
+        let dir = common::resume::checkpoint_dir(&run.dir);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
+        }
+    }
     result.map(|()| summary)
 }
 
@@ -249,6 +347,8 @@ fn supervise(
     ns: &Namespace,
     bins: &Path,
     stop: &std::sync::atomic::AtomicBool,
+    resume_step: Option<u64>,
+    observer: &mut dyn Observer,
 ) -> anyhow::Result<()> {
     let node = ns.node("supervisor")?;
     let status = ipc::inbox::<Status>(&node, names::STATUS, REPORT_BUFFER)?;
@@ -259,6 +359,9 @@ fn supervise(
         let file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let mut cmd = Command::new(bins.join(name));
         cmd.arg("--run-dir").arg(&run.dir).arg("--namespace").arg(&ns.id);
+        if let Some(k) = resume_step {
+            cmd.arg("--resume-step").arg(k.to_string());
+        }
         if opts.spin {
             cmd.arg("--spin");
         }
@@ -275,16 +378,21 @@ fn supervise(
     let mut progress = Progress::new(run.cfg.steps, opts.progress, &run.cfg.experiment);
     loop {
         if stop.load(Ordering::Relaxed) {
-            stop_all(&mut procs, Duration::from_secs(10));
+            shut_down(&mut procs);
             progress.finish();
             return Err(RunFailure::Interrupted.into());
         }
         while let Some(s) = status.try_receive()? {
             progress.step(s.step, Phase::from_u32(s.phase));
+            observer.status(&s);
         }
         while let Some(r) = reports.try_receive()? {
             progress.eval(&r);
+            observer.eval(&r);
         }
+        let live: Vec<(&'static str, u32)> =
+            procs.iter().filter(|p| p.exit.is_none()).map(|p| (p.name, p.child.id())).collect();
+        observer.poll(&live);
         let mut running = 0;
         for i in 0..procs.len() {
             if procs[i].exit.is_some() {
@@ -294,6 +402,12 @@ fn supervise(
                 None => running += 1,
                 Some(s) => {
                     procs[i].exit = Some(s);
+                    if s.code() == Some(130) {
+                        // Someone asked it to stop (SIGTERM): the whole run stops cleanly.
+                        shut_down(&mut procs);
+                        progress.finish();
+                        return Err(RunFailure::Interrupted.into());
+                    }
                     if !s.success() {
                         stop_all(&mut procs, Duration::from_secs(3));
                         progress.finish();
@@ -301,6 +415,7 @@ fn supervise(
                         return Err(RunFailure::ChildDied {
                             name: p.name,
                             status: describe(s),
+                            code: s.code(),
                             log: p.log.display().to_string(),
                             tail: tail(&p.log, 8),
                         }

@@ -6,10 +6,10 @@
 //! A run is complete iff its `run.json` says `"complete"` (with the right mode), its `eval.csv` has
 //! exactly the expected evaluations, and its resolved `config.toml` equals the config the sweep would
 //! run now. Those three files are all that is needed, so a sweep can write into a committed directory
-//! (`results/`, whose `.gitignore` keeps weights and logs out) and a later checkout resumes it. A run
-//! directory that is not complete is cleared and its run restarted from scratch (the pipeline cannot
-//! resume a stream mid-way); a complete run made with a *different* config is never overwritten unless
-//! `--rerun-changed` says so.
+//! (`results/`, whose `.gitignore` keeps weights, logs and checkpoints out) and a later checkout resumes
+//! it. A run directory that is not complete continues from its newest resume checkpoint if it has one
+//! with the same config (`streamrl run --resume`), else it is cleared and restarted from scratch; a
+//! complete run made with a *different* config is never overwritten unless `--rerun-changed` says so.
 //!
 //! Sweep file (TOML; paths relative to the directory streamrl runs in, like `learner.pretrained`):
 //!
@@ -452,16 +452,33 @@ enum Event {
     Finished(usize, anyhow::Result<crate::run_dir::RunSummary>, Duration),
 }
 
-/// Run one job in its (cleared) run directory.
+/// Whether an incomplete run in `dir` can continue: its saved config is this job's and it has a usable
+/// checkpoint.
+fn resumable(job: &Job) -> bool {
+    let saved = std::fs::read_to_string(job.dir.join("config.toml")).ok();
+    let same =
+        saved.and_then(|t| RunConfig::from_toml(&t, &job.dir.join("config.toml")).ok()).is_some_and(|c| c == job.cfg);
+    same && job.kind == JobKind::Learn && common::resume::newest_valid(&job.dir).step.is_some()
+}
+
+/// Run one job: continue it from its newest checkpoint if it has one, else from scratch in its
+/// (cleared) run directory.
 fn execute(job: &Job, opts: &SweepOptions) -> anyhow::Result<crate::run_dir::RunSummary> {
-    if job.dir.exists() {
-        clear_run_dir(&job.dir)?;
-    }
-    let out = job.dir.parent().and_then(Path::parent).context("run directory has no results root")?;
-    let run = RunDir::create(job.cfg.clone(), out)?;
+    let mut resume = false;
+    let run = if job.dir.exists() && resumable(job) {
+        resume = true;
+        RunDir::open(&job.dir)?
+    } else {
+        if job.dir.exists() {
+            clear_run_dir(&job.dir)?;
+        }
+        let out = job.dir.parent().and_then(Path::parent).context("run directory has no results root")?;
+        RunDir::create(job.cfg.clone(), out)?
+    };
     match job.kind {
         JobKind::Learn => {
-            supervisor::run(&run, &Options { spin: false, progress: false, bin_dir: opts.bin_dir.clone() })
+            let opts = Options { spin: false, progress: false, bin_dir: opts.bin_dir.clone(), resume };
+            supervisor::run(&run, &opts)
         }
         JobKind::Evaluate => evaluate::run(&run),
     }

@@ -321,7 +321,12 @@ fn a_peer_with_another_protocol_version_is_refused() {
     let (learner, _) = run_by_hand(&dir, &["--protocol-version", "99"], None);
     let err = String::from_utf8_lossy(&learner.stderr);
     assert!(!learner.status.success());
-    assert!(err.contains("protocol version mismatch") && err.contains("v99") && err.contains("v1"), "{err}");
+    assert!(
+        err.contains("protocol version mismatch")
+            && err.contains("v99")
+            && err.contains(&format!("v{}", common::wire::PROTOCOL_VERSION)),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -64,6 +64,12 @@ pub struct RunConfig {
     /// Process-pipeline options.
     #[serde(default)]
     pub pipeline: PipelineConfig,
+    /// Resume checkpoints of the run's state.
+    #[serde(default)]
+    pub checkpoint: CheckpointConfig,
+    /// What the supervisor does when a process dies.
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
 }
 
 /// Task names (spec `tasks.md`).
@@ -1061,6 +1067,70 @@ impl Default for PipelineConfig {
     }
 }
 
+/// Resume checkpoints: every process's complete state, written atomically into
+/// `<run-dir>/checkpoints/` (see [`crate::resume`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointConfig {
+    /// Write one after every this many updates (0: never; a clean shutdown still writes one).
+    #[serde(default = "d_resume_every")]
+    pub every: u64,
+    /// Complete checkpoints kept, the newest (each process keeps one more of its own part, as one
+    /// may be a checkpoint ahead of the other); older ones are deleted.
+    #[serde(default = "d_resume_keep")]
+    pub keep: usize,
+}
+fn d_resume_every() -> u64 {
+    100_000
+}
+fn d_resume_keep() -> usize {
+    2
+}
+impl Default for CheckpointConfig {
+    fn default() -> Self {
+        Self { every: d_resume_every(), keep: d_resume_keep() }
+    }
+}
+
+/// What the supervisor does when a child process dies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Stop the others and fail, naming the process (default).
+    Never,
+    /// Stop the others and resume the whole pipeline from the newest checkpoint.
+    OnFailure,
+}
+
+/// Supervisor options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Restart policy.
+    #[serde(default = "d_restart")]
+    pub restart: RestartPolicy,
+    /// Restarts allowed in one run before it fails.
+    #[serde(default = "d_max_restarts")]
+    pub max_restarts: u32,
+    /// Wait before the first restart, ms; doubled for each further one.
+    #[serde(default = "d_backoff_ms")]
+    pub backoff_ms: u64,
+}
+fn d_restart() -> RestartPolicy {
+    RestartPolicy::Never
+}
+fn d_max_restarts() -> u32 {
+    3
+}
+fn d_backoff_ms() -> u64 {
+    500
+}
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self { restart: d_restart(), max_restarts: d_max_restarts(), backoff_ms: d_backoff_ms() }
+    }
+}
+
 impl RunConfig {
     /// Read, resolve and validate a config file. Relative `learner.pretrained` paths are taken relative
     /// to the current directory (the project root when run as README shows).
@@ -1178,6 +1248,15 @@ impl RunConfig {
         }
         if self.eval.queue == 0 {
             return Err(bad("eval.queue", "expected a queue of at least 1 snapshot".into()));
+        }
+        if self.checkpoint.keep == 0 {
+            return Err(bad("checkpoint.keep", "expected at least 1 checkpoint kept".into()));
+        }
+        if self.supervisor.backoff_ms > 600_000 {
+            return Err(bad(
+                "supervisor.backoff_ms",
+                format!("expected at most 600000 ms, got {}", self.supervisor.backoff_ms),
+            ));
         }
         for (i, p) in self.scenario.perturbations.iter().enumerate() {
             let field = |f: &str| format!("scenario.perturbations[{i}].{f}");

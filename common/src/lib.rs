@@ -9,5 +9,6 @@ pub mod ipc;
 pub mod nn;
 pub mod process;
 pub mod records;
+pub mod resume;
 pub mod rng;
 pub mod wire;

@@ -21,6 +21,10 @@ pub struct ProcArgs {
     /// Busy-poll instead of blocking (latency runs; needs a free core per process).
     #[arg(long)]
     pub spin: bool,
+    /// Continue from the run's checkpoint at this step (the supervisor chose it and cut the record
+    /// files back to it).
+    #[arg(long)]
+    pub resume_step: Option<u64>,
     /// Speak this protocol version instead of ours (only to test that peers refuse it).
     #[arg(long, hide = true)]
     pub protocol_version: Option<u32>,

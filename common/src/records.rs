@@ -26,6 +26,76 @@ fn open(path: &Path, header: &str) -> Result<File, RecordError> {
     Ok(f)
 }
 
+/// Open an existing record file for appending (a resumed run); it must start with `header`.
+fn open_append(path: &Path, header: &str) -> Result<File, RecordError> {
+    let err = |source| RecordError { path: path.to_path_buf(), source };
+    let text = std::fs::read_to_string(path).map_err(err)?;
+    if text.lines().next() != Some(header) {
+        let e = std::io::Error::new(std::io::ErrorKind::InvalidData, format!("expected the header line {header:?}"));
+        return Err(err(e));
+    }
+    OpenOptions::new().append(true).open(path).map_err(err)
+}
+
+/// Cut a record file back to the rows of stream steps `<= max_step` (column `step_column`), dropping
+/// any incomplete last line, atomically. Used before a run resumes from the checkpoint at `max_step`,
+/// so no row is lost or written twice. Returns the rows kept; a missing file counts as empty.
+pub fn truncate_rows(path: &Path, step_column: usize, max_step: u64) -> Result<usize, RecordError> {
+    let err = |source| RecordError { path: path.to_path_buf(), source };
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(err(e)),
+    };
+    let mut lines = text.split_inclusive('\n');
+    let mut out = String::with_capacity(text.len());
+    out.push_str(lines.next().unwrap_or(""));
+    let mut kept = 0;
+    for line in lines.filter(|l| l.ends_with('\n')) {
+        let step = line.trim_end().split(',').nth(step_column).and_then(|s| s.parse::<u64>().ok());
+        if step.is_some_and(|s| s <= max_step) {
+            out.push_str(line);
+            kept += 1;
+        }
+    }
+    let tmp = path.with_extension("csv.tmp");
+    std::fs::write(&tmp, out).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(err)?;
+    Ok(kept)
+}
+
+/// The rows of an `eval.csv` as reports (index = row number; `successes` rounded from the rate).
+pub fn read_eval_rows(path: &Path) -> Result<Vec<EvalReport>, RecordError> {
+    let err = |source| RecordError { path: path.to_path_buf(), source };
+    let text = std::fs::read_to_string(path).map_err(err)?;
+    let bad = |row: usize, what: &str| {
+        err(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("row {row}: {what}")))
+    };
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().skip(1).filter(|l| !l.is_empty()).enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 7 {
+            return Err(bad(i + 1, "expected 7 columns"));
+        }
+        let num = |j: usize| f[j].parse::<f64>().map_err(|_| bad(i + 1, "expected numbers"));
+        let episodes = num(5)? as u32;
+        let success_rate = num(2)? as f32;
+        rows.push(EvalReport {
+            protocol: crate::wire::PROTOCOL_VERSION,
+            phase: Phase::from_name(f[1]).ok_or_else(|| bad(i + 1, "unknown phase"))? as u32,
+            step: num(0)? as u64,
+            index: i as u64,
+            episodes,
+            successes: (success_rate * episodes as f32).round() as u32,
+            success_rate,
+            mean_return: num(3)? as f32,
+            mean_length: num(4)? as f32,
+            wall_seconds: num(6)? as f32,
+        });
+    }
+    Ok(rows)
+}
+
 /// Header of `eval.csv`. Every column but the last is deterministic for a given config and seed.
 pub const EVAL_HEADER: &str = "step,phase,success_rate,mean_return,mean_length,episodes,wall_seconds";
 /// Header of `episodes.csv`.
@@ -41,6 +111,11 @@ impl EvalCsv {
     /// Create (truncate) the file and write its header.
     pub fn create(path: &Path) -> Result<Self, RecordError> {
         Ok(Self { file: open(path, EVAL_HEADER)?, path: path.to_path_buf() })
+    }
+
+    /// Append to the file of a resumed run (already cut back by [`truncate_rows`]).
+    pub fn append_to(path: &Path) -> Result<Self, RecordError> {
+        Ok(Self { file: open_append(path, EVAL_HEADER)?, path: path.to_path_buf() })
     }
 
     /// Append one row and flush it to the OS.
@@ -92,6 +167,11 @@ impl EpisodesCsv {
     /// Create (truncate) the file and write its header.
     pub fn create(path: &Path) -> Result<Self, RecordError> {
         Ok(Self { file: std::io::BufWriter::new(open(path, EPISODES_HEADER)?), path: path.to_path_buf() })
+    }
+
+    /// Append to the file of a resumed run (already cut back by [`truncate_rows`]).
+    pub fn append_to(path: &Path) -> Result<Self, RecordError> {
+        Ok(Self { file: std::io::BufWriter::new(open_append(path, EPISODES_HEADER)?), path: path.to_path_buf() })
     }
 
     /// Append one row (buffered; flushed by [`Self::flush`], on every eval and at the end).
@@ -190,14 +270,18 @@ impl Latency {
 pub struct StreamTiming {
     /// Updates done.
     pub steps: u64,
-    /// Seconds from the first step to the last.
+    /// Seconds from the first step to the last (of the last session, for a resumed run).
     pub seconds: f64,
+    /// Update count this session started from (a resumed run's checkpoint; 0 otherwise).
+    #[serde(default)]
+    pub resumed_from: u64,
 }
 
 impl StreamTiming {
-    /// Steps per second.
+    /// Steps per second (of the last session).
     pub fn steps_per_second(&self) -> f64 {
-        if self.seconds > 0.0 { self.steps as f64 / self.seconds } else { 0.0 }
+        let steps = self.steps.saturating_sub(self.resumed_from);
+        if self.seconds > 0.0 { steps as f64 / self.seconds } else { 0.0 }
     }
 
     /// Write `<dir>/stream.json`.
@@ -239,6 +323,25 @@ mod tests {
         // Read back while the writer is still open: the row must already be there.
         let text = std::fs::read_to_string(&p).unwrap();
         assert_eq!(text, format!("{EVAL_HEADER}\n10,adaptation,0.5,12.5,100,50,1.250\n"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn truncation_keeps_complete_rows_up_to_the_step() {
+        let dir = std::env::temp_dir().join(format!("streamrl-records-trunc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("eval.csv");
+        let rows = "0,warm-start,1,2,3,50,0.1\n10,warm-start,0.5,2,3,50,0.1\n20,adaptation,0.25,2,3,50,0.1\n";
+        std::fs::write(&p, format!("{EVAL_HEADER}\n{rows}30,adapt")).unwrap();
+        assert_eq!(truncate_rows(&p, 0, 10).unwrap(), 2);
+        let back = read_eval_rows(&p).unwrap();
+        assert_eq!(back.iter().map(|r| r.step).collect::<Vec<_>>(), [0, 10]);
+        assert_eq!((back[1].successes, back[1].index), (25, 1));
+        let mut csv = EvalCsv::append_to(&p).unwrap();
+        csv.append(&EvalReport { step: 20, ..back[1] }).unwrap();
+        assert_eq!(read_eval_rows(&p).unwrap().len(), 3);
+        std::fs::write(&p, "step,other\n").unwrap();
+        assert!(EvalCsv::append_to(&p).is_err(), "a foreign header is refused");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

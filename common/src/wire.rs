@@ -8,7 +8,7 @@
 use iceoryx2::prelude::*;
 
 /// Version of every message layout and of the stream protocol. Bump on any change.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Largest observation a [`Step`] can carry.
 pub const MAX_OBS: usize = 128;
 /// Largest action an [`Action`] can carry.
@@ -149,6 +149,14 @@ impl Phase {
             Phase::Adaptation => "adaptation",
         }
     }
+    /// Parse a CSV column value.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "warm-start" => Some(Phase::WarmStart),
+            "adaptation" => Some(Phase::Adaptation),
+            _ => None,
+        }
+    }
 }
 
 /// sim-proc → learner-proc: one environment step (or the first observation of an episode).
@@ -230,8 +238,11 @@ impl Step {
 pub mod action_flags {
     /// The learner has done all its steps: sim-proc stops after this message.
     pub const STOP: u32 = 1;
+    /// With `STOP`: a clean shutdown. The learner has saved its state (with the answer it did not send)
+    /// as the checkpoint of the current step; sim-proc saves its own state, unchanged, and stops.
+    pub const CHECKPOINT: u32 = 1 << 1;
     /// All defined bits.
-    pub const ALL: u32 = STOP;
+    pub const ALL: u32 = STOP | CHECKPOINT;
 }
 
 /// learner-proc → sim-proc: the action for the state of `Step{seq}`.
@@ -402,6 +413,10 @@ pub struct Status {
     pub last_return: f32,
     /// 1 once the learner has finished all steps and written its results.
     pub done: u32,
+    /// Median time to handle a step (update and answer) since the previous status, µs.
+    pub step_p50_us: f32,
+    /// 99th percentile of the same, µs.
+    pub step_p99_us: f32,
 }
 
 const _: () = assert!(core::mem::size_of::<Step>() == 48 + 4 * MAX_OBS);

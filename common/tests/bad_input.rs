@@ -251,3 +251,71 @@ fn corrupted_checkpoints_are_errors_not_panics() {
     assert!(e.contains("fc1.weight") || e.contains("weight"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A resume state part as the processes write them, in miniature: vectors, options, an enum.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct MiniState {
+    params: Vec<f32>,
+    trace: Vec<f32>,
+    counter: u64,
+    normaliser: Option<(Vec<f64>, u64)>,
+    phase: MiniPhase,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+enum MiniPhase {
+    Warm,
+    Adapt { since: u64 },
+}
+
+/// Resume state files, mutated, truncated, or with a payload mutated and its checksum made to match
+/// (as a bug writing them would): reading returns an error or a state, never a panic.
+#[test]
+fn corrupted_resume_states_are_errors_not_panics() {
+    use common::resume::{Part, part_path, read_part, write_part};
+    let dir = std::env::temp_dir().join(format!("streamrl-bad-state-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let state = MiniState {
+        params: (0..64).map(|i| i as f32 * 0.25).collect(),
+        trace: vec![1e-30; 16],
+        counter: 7,
+        normaliser: Some((vec![0.5; 4], 3)),
+        phase: MiniPhase::Adapt { since: 500 },
+    };
+    let good = write_part(&dir, 100, Part::Learner, &state, 2).unwrap();
+    assert_eq!(read_part::<MiniState>(&dir, 100, Part::Learner).unwrap(), state);
+    let bytes = std::fs::read(&good).unwrap();
+    let path = part_path(&dir, 100, Part::Learner);
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig { cases: 512, ..ProptestConfig::default() });
+    runner
+        .run(
+            &(prop::collection::vec(edit(), 1..4), any::<bool>(), any::<usize>(), any::<bool>()),
+            |(edits, truncate, cut, fix_crc)| {
+                let mut b = if fix_crc {
+                    // Mutate only the payload, then make the header agree with it.
+                    let mut payload = apply(&bytes[40..], &edits);
+                    if truncate {
+                        payload.truncate(cut % (payload.len() + 1));
+                    }
+                    let mut b = bytes[..40].to_vec();
+                    b[24..32].copy_from_slice(&(payload.len() as u64).to_le_bytes());
+                    b[32..36].copy_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+                    b.extend_from_slice(&payload);
+                    b
+                } else {
+                    apply(&bytes, &edits)
+                };
+                if truncate && !fix_crc {
+                    b.truncate(cut % (b.len() + 1));
+                }
+                std::fs::write(&path, &b).unwrap();
+                match read_part::<MiniState>(&dir, 100, Part::Learner) {
+                    Ok(s) => prop_assert!(fix_crc || b == bytes, "a damaged file read back as {s:?}"),
+                    Err(e) => prop_assert!(e.to_string().contains("000000000100.learner"), "{e}"),
+                }
+                Ok(())
+            },
+        )
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}

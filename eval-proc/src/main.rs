@@ -9,7 +9,7 @@ use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, Qos, REPORT_BUFFER, SnapshotInbox, names};
 use common::process::{ProcArgs, init_logging};
-use common::records::{EvalCsv, Latency};
+use common::records::{EvalCsv, Latency, read_eval_rows};
 use common::wire::{EvalReport, WireError};
 use eval_proc::Evaluator;
 
@@ -31,7 +31,23 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     let mut evaluator = Evaluator::new(&cfg)?;
     let arch = evaluator.arch();
     let expected = cfg.eval.eval_steps(cfg.steps);
-    let mut csv = EvalCsv::create(&args.run_dir.join("eval.csv"))?;
+    let csv_path = args.run_dir.join("eval.csv");
+    // A resumed run keeps the rows up to its checkpoint (the supervisor cut the file back to them);
+    // the learner republishes the snapshots it had no report for, some of which may have rows.
+    let (mut csv, done) = match args.resume_step {
+        Some(_) => (EvalCsv::append_to(&csv_path)?, read_eval_rows(&csv_path)?),
+        None => (EvalCsv::create(&csv_path)?, Vec::new()),
+    };
+    for (row, &step) in done.iter().zip(&expected) {
+        if row.step != step {
+            anyhow::bail!(
+                "{}: row {} is for step {}, the schedule says {step}",
+                csv_path.display(),
+                row.index,
+                row.step
+            );
+        }
+    }
     let node = args.namespace().node("eval-proc")?;
     let qos = Qos { snapshot_len: evaluator.payload_len(), snapshot_queue: cfg.eval.queue };
     let snapshots = SnapshotInbox::open(&node, &qos)?;
@@ -40,20 +56,34 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     let mut latency = Latency::new();
     tracing::info!("eval-proc: expecting {} snapshots of architecture {:#018x}", expected.len(), arch.id());
 
-    for (i, &step) in expected.iter().enumerate() {
+    let mut next: Option<usize> = None;
+    while next.map_or(!expected.is_empty(), |i| i < expected.len()) {
         let sample = match snapshots.receive_wait(&stop, None) {
             Ok(s) => s,
             Err(ipc::IpcError::Interrupted) => {
-                tracing::warn!("eval-proc: interrupted after {i} of {} evaluations", expected.len());
+                tracing::warn!("eval-proc: interrupted after {} of {} evaluations", next.unwrap_or(0), expected.len());
                 return Ok(ExitCode::from(130));
             }
             Err(e) => return Err(e.into()),
         };
         let header = *sample.user_header();
         header.validate(arch.id(), params.len(), sample.payload().len())?;
+        // The first snapshot of a resumed run is the oldest one without a report: at most the rows kept.
+        let i =
+            *next.get_or_insert(if args.resume_step.is_some() { (header.index as usize).min(done.len()) } else { 0 });
+        next = Some(i + 1);
+        let Some(&step) = expected.get(i) else {
+            anyhow::bail!("snapshot index {} beyond the {} evaluations of the schedule", header.index, expected.len());
+        };
         if header.index != i as u64 || header.step != step {
             let e = WireError::Dimension { message: "Snapshot", field: "step", got: header.step, expected: step };
             return Err(anyhow::Error::new(e).context(format!("snapshot index {} (expected {i})", header.index)));
+        }
+        if let Some(row) = done.get(i) {
+            // Evaluated before the interruption: report the row again instead of a second row.
+            drop(sample);
+            reports.send_with(*row, |_| {})?;
+            continue;
         }
         params.copy_from_slice(sample.payload());
         drop(sample);

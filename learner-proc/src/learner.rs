@@ -6,8 +6,18 @@ use std::path::Path;
 use common::config::LearnerConfig;
 use common::nn::Arch;
 
-use crate::ppo_stream::PpoStream;
+use crate::ppo_stream::{PpoStream, PpoStreamState};
+use crate::stream_ac::StreamLearnerState;
 use crate::{LearnerError, StreamLearner, Transition};
+
+/// A learner's complete state (its part of a resume checkpoint).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum LearnerState {
+    /// Stream-AC.
+    Stream(Box<StreamLearnerState>),
+    /// Batch PPO.
+    Ppo(Box<PpoStreamState>),
+}
 
 /// Either kind of learner.
 pub enum Learner {
@@ -78,6 +88,47 @@ impl Learner {
         match self {
             Learner::Stream(l) => l.arch(),
             Learner::Ppo(l) => l.arch(),
+        }
+    }
+
+    /// The complete state.
+    pub fn state(&self) -> LearnerState {
+        match self {
+            Learner::Stream(l) => LearnerState::Stream(Box::new(l.state())),
+            Learner::Ppo(l) => LearnerState::Ppo(Box::new(l.state())),
+        }
+    }
+
+    /// Continue from [`Self::state`] of a learner of the same config.
+    pub fn restore(&mut self, s: LearnerState) -> Result<(), LearnerError> {
+        match (self, s) {
+            (Learner::Stream(l), LearnerState::Stream(s)) => l.restore(*s),
+            (Learner::Ppo(l), LearnerState::Ppo(s)) => l.restore(*s),
+            _ => Err(LearnerError::Arch("resume state of the other kind of learner (stream vs PPO)".into())),
+        }
+    }
+
+    /// `Err` names the first network with a non-finite weight.
+    pub fn weights_finite(&mut self) -> Result<(), &'static str> {
+        match self {
+            Learner::Stream(l) => l.weights_finite(),
+            Learner::Ppo(l) => {
+                if !l.actor_params().iter().all(|w| w.is_finite()) {
+                    Err("actor weight")
+                } else if !l.critic_params().iter().all(|w| w.is_finite()) {
+                    Err("critic weight")
+                } else {
+                    Ok(())
+                }
+            }
+        }
+    }
+
+    /// Test hook of the divergence guard (stream learners): make a critic weight NaN.
+    #[doc(hidden)]
+    pub fn poison_for_testing(&mut self) {
+        if let Learner::Stream(l) = self {
+            l.poison_for_testing();
         }
     }
 

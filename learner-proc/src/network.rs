@@ -174,6 +174,26 @@ impl Network {
         }
     }
 
+    /// Continue from a saved state (a resume checkpoint of a network of this layout and optimizer
+    /// kind); the forward cache is dropped. `Err` says which vector does not fit.
+    pub fn set_state(&mut self, state: NetState) -> Result<(), String> {
+        let lens = |s: &NetState| {
+            let g = s.adam_grad.as_ref().map(|g| (g.u.len(), g.x.len(), g.vec_grad.len()));
+            (s.params.len(), s.trace.len(), s.second_moment.len(), s.first_moment.len(), g, s.cbp.is_some())
+        };
+        let (got, expected) = (lens(&state), lens(&self.state));
+        if got != expected {
+            return Err(format!(
+                "saved (params, trace, second moment, first moment, adam gradient factors, cbp) sizes {got:?}, this network has {expected:?}"
+            ));
+        }
+        self.state = state;
+        for slot in &mut self.slots {
+            slot.valid = false;
+        }
+        Ok(())
+    }
+
     /// The parameter layout.
     pub fn layout(&self) -> &Layout {
         &self.layout

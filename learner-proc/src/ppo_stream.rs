@@ -14,11 +14,30 @@ use common::config::{LearnerConfig, Method};
 use common::nn::{Arch, log_prob, sample_gaussian, save_checkpoint};
 use common::rng::{Role, StreamRng, rng_for};
 
-use crate::ppo::{Ppo, Rollout, UpdateStats};
+use crate::ppo::{Ppo, PpoState, Rollout, UpdateStats};
 use crate::stream_ac::initial_weights;
 use crate::{LearnerError, Transition};
 
-/// A PPO learner fed one transition at a time.
+/// Everything a [`PpoStream`] carries between transitions.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PpoStreamState {
+    /// Method, checked on restore.
+    pub method: Method,
+    /// Architecture id, checked on restore.
+    pub arch_id: u64,
+    /// Weights, Adam moments, counters.
+    pub ppo: PpoState,
+    /// The rollout being filled.
+    pub rollout: Rollout,
+    /// Action noise.
+    pub rng: StreamRng,
+    /// Minibatch shuffles.
+    pub shuffle_rng: StreamRng,
+    /// Transitions stored.
+    pub steps: u64,
+}
+
+/// Batch PPO fed one transition at a time.
 pub struct PpoStream {
     method: Method,
     seed: u64,
@@ -92,6 +111,42 @@ impl PpoStream {
             self.rollout.len = 0;
         }
         value
+    }
+
+    /// The complete state (its part of a resume checkpoint).
+    pub fn state(&self) -> PpoStreamState {
+        PpoStreamState {
+            method: self.method,
+            arch_id: self.ppo.arch.id(),
+            ppo: self.ppo.state.clone(),
+            rollout: self.rollout.clone(),
+            rng: self.rng.clone(),
+            shuffle_rng: self.shuffle_rng.clone(),
+            steps: self.steps,
+        }
+    }
+
+    /// Continue from [`Self::state`] of a learner of the same config.
+    pub fn restore(&mut self, s: PpoStreamState) -> Result<(), LearnerError> {
+        let lens = |p: &PpoState, r: &Rollout| (p.actor.len(), p.critic.len(), r.obs.len(), r.actions.len());
+        if s.method != self.method || s.arch_id != self.ppo.arch.id() {
+            return Err(LearnerError::Arch(format!(
+                "resume state of {} on architecture {:#018x}; this run is {} on {:#018x}",
+                s.method.name(),
+                s.arch_id,
+                self.method.name(),
+                self.ppo.arch.id()
+            )));
+        }
+        if lens(&s.ppo, &s.rollout) != lens(&self.ppo.state, &self.rollout) {
+            return Err(LearnerError::Arch("resume state: PPO parameter or rollout sizes differ".into()));
+        }
+        self.ppo.state = s.ppo;
+        self.rollout = s.rollout;
+        self.rng = s.rng;
+        self.shuffle_rng = s.shuffle_rng;
+        self.steps = s.steps;
+        Ok(())
     }
 
     /// Current actor parameters.

@@ -14,7 +14,13 @@ use common::wire::{
     Action, PROTOCOL_VERSION, Phase, SnapshotHeader, Step, WireError, action_flags, check_seq, flags, snapshot_len,
 };
 
-use crate::learner::Learner;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use common::resume::{self, Part, StateError};
+use serde::{Deserialize, Serialize};
+
+use crate::learner::{Learner, LearnerState};
 use crate::{LearnerError, Transition};
 
 /// Why the stream could not continue.
@@ -45,6 +51,67 @@ pub enum StreamError {
     /// Transport failure.
     #[error(transparent)]
     Ipc(#[from] common::ipc::IpcError),
+    /// A checkpoint could not be written or read.
+    #[error(transparent)]
+    State(#[from] StateError),
+}
+
+/// An answer as sent (or withheld at a clean shutdown), resent first when a run resumes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedAction {
+    /// Its sequence number.
+    pub seq: u64,
+    /// Its flags.
+    pub flags: u32,
+    /// The action; empty for an acknowledgement.
+    pub act: Vec<f32>,
+}
+
+/// A snapshot published to eval-proc whose evaluation was not yet reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedSnapshot {
+    /// Phase at publication.
+    pub phase: u32,
+    /// Update count of the weights.
+    pub step: u64,
+    /// Snapshot number.
+    pub index: u64,
+    /// Actor parameters [+ normaliser statistics].
+    pub payload: Vec<f32>,
+}
+
+/// The learner's part of a resume checkpoint (`common::resume::Part::Learner`): its state right after
+/// it handled the step that completed the checkpoint's transition, with the eval progress.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerCheckpoint {
+    /// Config seed, checked on restore.
+    pub seed: u64,
+    /// Weights, traces, optimizer moments and counters, CBP, normaliser, RNG.
+    pub learner: LearnerState,
+    /// Position in the evaluation schedule.
+    pub next_eval: usize,
+    /// Snapshots published so far.
+    pub snapshot_index: u64,
+    /// Sequence number expected next.
+    pub expect_seq: u64,
+    /// s of the transition in progress.
+    pub obs: Vec<f32>,
+    /// a of the transition in progress.
+    pub action: Vec<f32>,
+    /// `obs`/`action` are valid.
+    pub has_state: bool,
+    /// Phase of the latest step.
+    pub phase: u32,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Return of the running episode.
+    pub ep_return: f64,
+    /// Return of the last finished episode.
+    pub last_return: f64,
+    /// The answer to the last step.
+    pub answer: SavedAction,
+    /// Snapshots not yet reported evaluated, oldest first: republished on resume (eval progress).
+    pub unevaluated: Vec<SavedSnapshot>,
 }
 
 /// What the learner did with a step.
@@ -95,6 +162,14 @@ pub struct LearnerStream {
     pub last_return: f64,
     protocol: u32,
     normalize_obs: bool,
+    /// The answer to the last step.
+    answer: SavedAction,
+    /// Published snapshots awaiting their report (three-process runs only).
+    unevaluated: VecDeque<SavedSnapshot>,
+    checkpoint_every: u64,
+    checkpoint_keep: usize,
+    /// The update just made completes a transition at which a checkpoint is due.
+    checkpoint_due: bool,
 }
 
 impl LearnerStream {
@@ -124,6 +199,137 @@ impl LearnerStream {
             last_return: 0.0,
             protocol: PROTOCOL_VERSION,
             normalize_obs: cfg.learner.normalize_obs,
+            answer: SavedAction { seq: 0, flags: 0, act: Vec::new() },
+            unevaluated: VecDeque::new(),
+            checkpoint_every: cfg.checkpoint.every,
+            checkpoint_keep: cfg.checkpoint.keep,
+            checkpoint_due: false,
+        })
+    }
+
+    /// The state of a resume checkpoint. Refuses (naming the step and the quantity) if a weight is not
+    /// finite, so a diverged learner never overwrites the last good checkpoint.
+    pub fn checkpoint(&mut self) -> Result<LearnerCheckpoint, StreamError> {
+        if self.pending.is_some() {
+            return Err(StreamError::Protocol { seq: self.expect_seq, message: "checkpoint with an update pending" });
+        }
+        self.check_weights()?;
+        Ok(LearnerCheckpoint {
+            seed: self.seed,
+            learner: self.learner.state(),
+            next_eval: self.next_eval,
+            snapshot_index: self.snapshot_index,
+            expect_seq: self.expect_seq,
+            obs: self.obs.clone(),
+            action: self.action.clone(),
+            has_state: self.has_state,
+            phase: self.phase as u32,
+            episodes: self.episodes,
+            ep_return: self.ep_return,
+            last_return: self.last_return,
+            answer: self.answer.clone(),
+            unevaluated: self.unevaluated.iter().cloned().collect(),
+        })
+    }
+
+    /// Write the checkpoint of the current step into `run_dir` (atomically; older ones beyond
+    /// `checkpoint.keep` deleted).
+    pub fn save_checkpoint(&mut self, run_dir: &Path) -> Result<PathBuf, StreamError> {
+        let c = self.checkpoint()?;
+        self.checkpoint_due = false;
+        Ok(resume::write_part(run_dir, self.step_count(), Part::Learner, &c, self.checkpoint_keep)?)
+    }
+
+    /// Continue from a checkpoint of a run of the same config. The caller then republishes
+    /// [`Self::unevaluated`] and sends [`Self::write_answer`] before receiving the next step.
+    pub fn restore(&mut self, c: LearnerCheckpoint) -> Result<(), StreamError> {
+        let obs_dim = self.obs.len();
+        let bad = |message| Err(StreamError::Protocol { seq: c.expect_seq, message });
+        if c.seed != self.seed {
+            return bad("checkpoint of another seed");
+        }
+        if c.obs.len() != obs_dim || c.action.len() != self.action.len() || c.next_eval > self.eval_steps.len() {
+            return bad("checkpoint of another task or schedule");
+        }
+        self.learner.restore(c.learner)?;
+        self.next_eval = c.next_eval;
+        self.snapshot_index = c.snapshot_index;
+        self.expect_seq = c.expect_seq;
+        self.obs = c.obs;
+        self.action = c.action;
+        self.has_state = c.has_state;
+        self.phase = Phase::from_u32(c.phase);
+        self.episodes = c.episodes;
+        self.ep_return = c.ep_return;
+        self.last_return = c.last_return;
+        self.answer = c.answer;
+        self.unevaluated = c.unevaluated.into();
+        Ok(())
+    }
+
+    /// `Err(Diverged)` naming the first network with a non-finite weight.
+    pub fn check_weights(&mut self) -> Result<(), StreamError> {
+        let step = self.learner.step_count();
+        self.learner.weights_finite().map_err(|quantity| StreamError::Diverged { step, quantity })
+    }
+
+    /// Whether the update just made completes a transition at which the run checkpoints (every
+    /// `checkpoint.every` updates, short of the last); the world checkpoints the same step.
+    pub fn checkpoint_due(&self) -> bool {
+        self.checkpoint_due && self.pending.is_none()
+    }
+
+    /// Write the answer to the last step again (the first message of a resumed run).
+    pub fn write_answer(&self, out: &mut Action) {
+        let a = &self.answer;
+        let act = (!a.act.is_empty()).then_some(&a.act[..]);
+        self.write_action(out, a.seq, act, a.flags & action_flags::STOP != 0);
+    }
+
+    /// Clean shutdown: replace the answer just written into `out` (kept as [`Self::write_answer`]'s)
+    /// by `STOP | CHECKPOINT`, which makes the world save its state unchanged and stop.
+    pub fn withhold_answer(&mut self, out: &mut Action) {
+        self.write_action(out, self.answer.seq, None, true);
+        out.flags |= action_flags::CHECKPOINT;
+    }
+
+    /// Remember a snapshot just published (with [`Self::snapshot_payload`]) until eval-proc reports it.
+    pub fn published(&mut self, h: &SnapshotHeader) {
+        self.unevaluated.push_back(SavedSnapshot {
+            phase: h.phase,
+            step: h.step,
+            index: h.index,
+            payload: self.payload.clone(),
+        });
+    }
+
+    /// eval-proc reported the evaluation of snapshot `index`.
+    pub fn evaluated(&mut self, index: u64) -> Result<(), StreamError> {
+        match self.unevaluated.front() {
+            Some(s) if s.index == index => {
+                self.unevaluated.pop_front();
+                Ok(())
+            }
+            _ => Err(StreamError::Protocol { seq: index, message: "report of a snapshot not awaiting evaluation" }),
+        }
+    }
+
+    /// Published snapshots whose evaluation was not reported yet, oldest first.
+    pub fn unevaluated(&self) -> impl ExactSizeIterator<Item = (SnapshotHeader, &[f32])> {
+        let arch = self.learner.arch();
+        let (protocol, seed) = (self.protocol, self.seed);
+        let param_count = snapshot_len(arch.actor_param_count(), arch.obs_dim, self.normalize_obs) as u64;
+        self.unevaluated.iter().map(move |s| {
+            let h = SnapshotHeader {
+                protocol,
+                phase: s.phase,
+                step: s.step,
+                seed,
+                arch_id: arch.id(),
+                param_count,
+                index: s.index,
+            };
+            (h, &s.payload[..])
         })
     }
 
@@ -181,14 +387,18 @@ impl LearnerStream {
 
     /// The snapshot payload: the actor's current flat parameters, then (with observation
     /// normalisation) the normaliser's means and inverse standard deviations ([`snapshot_len`]).
-    pub fn snapshot_payload(&mut self) -> &[f32] {
+    /// Refuses a non-finite actor (naming the step), so eval-proc never scores diverged weights.
+    pub fn snapshot_payload(&mut self) -> Result<&[f32], StreamError> {
         self.payload.clear();
         self.payload.extend_from_slice(self.learner.actor_params());
         if let Some((mean, inv_std)) = self.learner.obs_normalization() {
             self.payload.extend_from_slice(&mean);
             self.payload.extend_from_slice(&inv_std);
         }
-        &self.payload
+        if !self.payload.iter().all(|w| w.is_finite()) {
+            return Err(StreamError::Diverged { step: self.learner.step_count(), quantity: "actor weight" });
+        }
+        Ok(&self.payload)
     }
 
     fn check_action(&self) -> Result<(), StreamError> {
@@ -226,11 +436,27 @@ impl LearnerStream {
             terminated,
             truncated,
         };
-        self.learner.learn(&t).map_err(|quantity| StreamError::Diverged { step: self.learner.step_count(), quantity })
+        self.learner
+            .learn(&t)
+            .map_err(|quantity| StreamError::Diverged { step: self.learner.step_count(), quantity })?;
+        let k = self.learner.step_count();
+        self.checkpoint_due =
+            self.checkpoint_every > 0 && k.is_multiple_of(self.checkpoint_every) && k < self.steps_total;
+        Ok(())
     }
 
     /// Handle one step and write the answer into `out` (left untouched on error).
     pub fn on_step(&mut self, step: &Step, out: &mut Action) -> Result<Handled, StreamError> {
+        self.checkpoint_due = false;
+        let handled = self.handle(step, out)?;
+        self.answer.seq = out.seq;
+        self.answer.flags = out.flags;
+        self.answer.act.clear();
+        self.answer.act.extend_from_slice(out.act());
+        Ok(handled)
+    }
+
+    fn handle(&mut self, step: &Step, out: &mut Action) -> Result<Handled, StreamError> {
         check_seq("Step", step.seq, self.expect_seq)?;
         step.validate(self.obs.len())?;
         if self.pending.is_some() {

@@ -67,6 +67,33 @@ struct PolicyStep<'a> {
     accumulate_log_std_grad: bool,
 }
 
+/// Everything a [`StreamLearner`] carries between updates (its part of a resume checkpoint).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StreamLearnerState {
+    /// Method, checked on restore.
+    pub method: Method,
+    /// Architecture id, checked on restore.
+    pub arch_id: u64,
+    /// Actor weights, trace, moments, CBP state, pending step.
+    pub actor: NetState,
+    /// Critic likewise.
+    pub critic: NetState,
+    /// Policy optimizer (its counters).
+    pub policy_opt: Optimizer,
+    /// Value optimizer.
+    pub value_opt: Optimizer,
+    /// Action sampling stream.
+    pub rng: StreamRng,
+    /// Observation statistics (§2.3).
+    pub obs_norm: Option<ObsNormalizer>,
+    /// Reward scaling statistics (§2.3).
+    pub reward_scale: Option<RewardScaler>,
+    /// Updates done.
+    pub steps: u64,
+    /// Test hook state (see [`StreamLearner::negate_delta_for_testing`]).
+    pub delta_sign: f32,
+}
+
 /// The streaming learner of one run.
 #[derive(Debug)]
 pub struct StreamLearner {
@@ -329,6 +356,68 @@ impl StreamLearner {
         let _ftz = FlushDenormals::new();
         self.critic.flush();
         &self.critic.state
+    }
+
+    /// The complete state, as it is (a pending step stays pending, so saving changes nothing).
+    pub fn state(&self) -> StreamLearnerState {
+        StreamLearnerState {
+            method: self.method,
+            arch_id: self.arch.id(),
+            actor: self.actor.state.clone(),
+            critic: self.critic.state.clone(),
+            policy_opt: self.policy_opt,
+            value_opt: self.value_opt,
+            rng: self.rng.clone(),
+            obs_norm: self.obs_norm.clone(),
+            reward_scale: self.reward_scale.clone(),
+            steps: self.steps,
+            delta_sign: self.delta_sign,
+        }
+    }
+
+    /// Continue from [`Self::state`] of a learner of the same config; errors name what differs.
+    pub fn restore(&mut self, s: StreamLearnerState) -> Result<(), LearnerError> {
+        let mismatch = |what: String| Err(LearnerError::Arch(format!("resume state: {what}")));
+        if s.method != self.method {
+            return mismatch(format!("saved by method {}, this run uses {}", s.method.name(), self.method.name()));
+        }
+        if s.arch_id != self.arch.id() {
+            return mismatch(format!("architecture {:#018x}, this run has {:#018x}", s.arch_id, self.arch.id()));
+        }
+        if s.obs_norm.is_some() != self.obs_norm.is_some() || s.reward_scale.is_some() != self.reward_scale.is_some() {
+            return mismatch("observation normalisation / reward scaling differ from the config".into());
+        }
+        self.actor.set_state(s.actor).or_else(|e| mismatch(format!("actor: {e}")))?;
+        self.critic.set_state(s.critic).or_else(|e| mismatch(format!("critic: {e}")))?;
+        self.policy_opt = s.policy_opt;
+        self.value_opt = s.value_opt;
+        self.rng = s.rng;
+        self.obs_norm = s.obs_norm;
+        self.reward_scale = s.reward_scale;
+        self.steps = s.steps;
+        self.delta_sign = s.delta_sign;
+        Ok(())
+    }
+
+    /// Whether every parameter of both networks is finite (the pending step applied). A scan of both
+    /// networks, done at checkpoints and snapshots; between them a non-finite weight shows up as a
+    /// non-finite action or TD error at the next step, since NaN and ±inf reach every output.
+    pub fn weights_finite(&mut self) -> Result<(), &'static str> {
+        if !self.actor_params().iter().all(|w| w.is_finite()) {
+            return Err("actor weight");
+        }
+        if !self.critic_params().iter().all(|w| w.is_finite()) {
+            return Err("critic weight");
+        }
+        Ok(())
+    }
+
+    /// Test hook of the divergence guard: make one critic weight NaN, as a diverging update would.
+    #[doc(hidden)]
+    pub fn poison_for_testing(&mut self) {
+        self.critic.flush();
+        self.critic.state.params[0] = f32::NAN;
+        self.critic.state.version += 1;
     }
 
     /// The two optimizers (policy, value).

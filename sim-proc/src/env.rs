@@ -44,6 +44,28 @@ pub struct Env {
     applied: Vec<f32>,
 }
 
+/// The evolving state of one task's world.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub enum TaskState {
+    /// quadruped-reach.
+    QuadrupedReach(Box<quadruped_reach::QuadrupedReachState>),
+    /// push-cube.
+    PushCube(Box<push_cube::PushCubeState>),
+    /// transport-box.
+    TransportBox(Box<transport_box::TransportBoxState>),
+}
+
+/// The evolving state of an [`Env`] (serde, for resume checkpoints).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct EnvState {
+    /// Stream step last set.
+    pub t: u64,
+    /// The action that reached the robot in the last step.
+    pub applied: Vec<f32>,
+    /// The task's world.
+    pub task: TaskState,
+}
+
 impl Env {
     /// Build the task's world with the scenario's schedule, at stream step 0, with the task's own joint
     /// model ([`Env::default_joint_model`]).
@@ -145,6 +167,38 @@ impl Env {
                 Task::TransportBox(b) => b.set_effects(&self.effects),
             }
         }
+    }
+
+    /// Everything that changes while the world runs (a resume checkpoint's world part).
+    pub fn state(&self) -> EnvState {
+        let task = match &self.task {
+            Task::QuadrupedReach(q) => TaskState::QuadrupedReach(Box::new(q.state())),
+            Task::PushCube(p) => TaskState::PushCube(Box::new(p.state())),
+            Task::TransportBox(b) => TaskState::TransportBox(Box::new(b.state())),
+        };
+        EnvState { t: self.t, applied: self.applied.clone(), task }
+    }
+
+    /// Continue from [`Self::state`] of an Env built from the same config: the scenario's effects at
+    /// the saved stream step are set first (they are a function of the step), then the evolving state
+    /// is copied in.
+    pub fn restore_state(&mut self, s: &EnvState) -> Result<(), SimError> {
+        if s.applied.len() != self.applied.len() {
+            return Err(SimError::State(format!(
+                "{} action values saved, this task has {}",
+                s.applied.len(),
+                self.applied.len()
+            )));
+        }
+        self.set_stream_step(s.t);
+        match (&mut self.task, &s.task) {
+            (Task::QuadrupedReach(q), TaskState::QuadrupedReach(st)) => q.restore_state(st)?,
+            (Task::PushCube(p), TaskState::PushCube(st)) => p.restore_state(st)?,
+            (Task::TransportBox(b), TaskState::TransportBox(st)) => b.restore_state(st)?,
+            _ => return Err(SimError::State("the saved world is of another task".into())),
+        }
+        self.applied.copy_from_slice(&s.applied);
+        Ok(())
     }
 
     /// The stream step last set.

@@ -6,6 +6,9 @@ use std::path::PathBuf;
 /// Something the simulation cannot be built from.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// A resume checkpoint's world state does not fit the world this config builds.
+    #[error("resume state: {0}")]
+    State(String),
     /// A robot description file could not be read.
     #[error("{path}: cannot read robot description: {source}")]
     Io {

@@ -10,8 +10,9 @@ use common::config::RunConfig;
 use common::ipc::{self, STREAM_BUFFER, names};
 use common::process::{ProcArgs, init_logging};
 use common::records::EpisodesCsv;
+use common::resume;
 use common::wire::{Action, Step};
-use sim_proc::stream::{Advance, TrainingWorld};
+use sim_proc::stream::{Advance, SimCheckpoint, TrainingWorld};
 
 fn main() -> ExitCode {
     init_logging();
@@ -28,8 +29,17 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
     let stop = ipc::termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
-    let episodes = EpisodesCsv::create(&args.run_dir.join("episodes.csv"))?;
+    let episodes_path = args.run_dir.join("episodes.csv");
+    let episodes = match args.resume_step {
+        Some(_) => EpisodesCsv::append_to(&episodes_path)?,
+        None => EpisodesCsv::create(&episodes_path)?,
+    };
     let mut world = TrainingWorld::new(&cfg, Some(episodes))?;
+    if let Some(k) = args.resume_step {
+        let c: SimCheckpoint = resume::read_part(&args.run_dir, k, resume::Part::Sim)?;
+        world.restore(&c).with_context(|| format!("resuming from the checkpoint at step {k}"))?;
+        tracing::info!("sim-proc: resumed at step {k} (seq {})", c.seq);
+    }
     if let Some(v) = args.protocol_version {
         world.set_protocol_version(v);
     }
@@ -40,10 +50,13 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     steps.wait_for_subscribers(1, Duration::from_secs(60), "learner-proc to subscribe to steps", &stop)?;
     tracing::info!("sim-proc: streaming {} (obs {}, act {})", cfg.task.name.name(), world.obs_dim(), world.act_dim());
 
-    steps.try_send_with(Step::empty(), |m| -> Result<bool, sim_proc::stream::StreamError> {
-        world.begin(m);
-        Ok(true)
-    })?;
+    // A resumed world already published its last step; the learner's answer to it comes first.
+    if args.resume_step.is_none() {
+        steps.try_send_with(Step::empty(), |m| -> Result<bool, sim_proc::stream::StreamError> {
+            world.begin(m);
+            Ok(true)
+        })?;
+    }
     loop {
         let t0 = Instant::now();
         let action = match actions.receive_wait(&waiter, &stop, None) {
@@ -56,12 +69,27 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             Err(e) => return Err(e.into()),
         };
         world.latency.record("wait_action", t0.elapsed());
+        let mut advance = Advance::Continue;
         let sent = steps
-            .try_send_with(Step::empty(), |m| world.advance(&action, m).map(|a| a == Advance::Continue))
+            .try_send_with(Step::empty(), |m| {
+                advance = world.advance(&action, m)?;
+                Ok::<_, sim_proc::stream::StreamError>(advance == Advance::Continue)
+            })
             .with_context(|| format!("at stream step {}", world.step_count()))?;
         drop(action);
+        if advance == Advance::Checkpoint {
+            let path = world.save_checkpoint(&args.run_dir)?;
+            world.latency.write(&args.run_dir, "sim")?;
+            tracing::warn!("sim-proc: clean shutdown at step {}; state in {}", world.step_count(), path.display());
+            return Ok(ExitCode::from(130));
+        }
         if !sent {
             break;
+        }
+        if world.checkpoint_due() {
+            let t0 = Instant::now();
+            world.save_checkpoint(&args.run_dir)?;
+            world.latency.record("checkpoint", t0.elapsed());
         }
     }
     world.latency.write(&args.run_dir, "sim")?;

@@ -38,6 +38,9 @@ pub enum StreamError {
     /// Transport failure.
     #[error(transparent)]
     Ipc(#[from] common::ipc::IpcError),
+    /// A checkpoint could not be written or read.
+    #[error(transparent)]
+    State(#[from] common::resume::StateError),
 }
 
 /// What the world does after an action.
@@ -47,6 +50,33 @@ pub enum Advance {
     Continue,
     /// The learner is done; stop the stream.
     Stop,
+    /// Clean shutdown: the learner saved its checkpoint at this step; save ours ([`TrainingWorld::save_checkpoint`],
+    /// the state is untouched by this action) and stop.
+    Checkpoint,
+}
+
+/// The training world's part of a resume checkpoint (`common::resume::Part::Sim`): its state after
+/// publishing the step that completed the checkpoint's transition, awaiting the learner's answer.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct SimCheckpoint {
+    /// Config seed, checked on restore.
+    pub seed: u64,
+    /// The world.
+    pub env: crate::env::EnvState,
+    /// Reset draws.
+    pub rng: StreamRng,
+    /// Sequence number of the last step written.
+    pub seq: u64,
+    /// Transitions completed.
+    pub step: u64,
+    /// Current episode index.
+    pub episode: u64,
+    /// Return of the running episode.
+    pub ep_return: f64,
+    /// Length of the running episode.
+    pub ep_len: u32,
+    /// The next action must be an acknowledgement.
+    pub awaiting_reset: bool,
 }
 
 /// The training world, its RNG, the scenario schedule and the episode bookkeeping.
@@ -70,6 +100,13 @@ pub struct TrainingWorld {
     /// Flush `episodes.csv` whenever this many transitions are done (the eval cadence), so a killed run
     /// loses at most the rows since the last evaluation.
     flush_every: u64,
+    /// Checkpoint cadence (0: none) and how many to keep.
+    checkpoint_every: u64,
+    checkpoint_keep: usize,
+    steps_total: u64,
+    seed: u64,
+    /// The last step written completed a transition at which a checkpoint is due.
+    checkpoint_due: bool,
     /// Physics time per control step.
     pub latency: Latency,
 }
@@ -90,8 +127,61 @@ impl TrainingWorld {
             protocol: PROTOCOL_VERSION,
             episodes,
             flush_every: cfg.eval.every,
+            checkpoint_every: cfg.checkpoint.every,
+            checkpoint_keep: cfg.checkpoint.keep,
+            steps_total: cfg.steps,
+            seed: cfg.seed,
+            checkpoint_due: false,
             latency: Latency::new(),
         })
+    }
+
+    /// The state of a resume checkpoint.
+    pub fn checkpoint(&self) -> SimCheckpoint {
+        SimCheckpoint {
+            seed: self.seed,
+            env: self.env.state(),
+            rng: self.rng.clone(),
+            seq: self.seq,
+            step: self.step,
+            episode: self.episode,
+            ep_return: self.ep_return,
+            ep_len: self.ep_len,
+            awaiting_reset: self.awaiting_reset,
+        }
+    }
+
+    /// Continue from a checkpoint of a world of the same config: the next message is the learner's
+    /// answer to `Step{seq}` (no `begin`).
+    pub fn restore(&mut self, c: &SimCheckpoint) -> Result<(), StreamError> {
+        if c.seed != self.seed {
+            return Err(
+                SimError::State(format!("checkpoint of seed {}, this run has seed {}", c.seed, self.seed)).into()
+            );
+        }
+        self.env.restore_state(&c.env)?;
+        self.rng = c.rng.clone();
+        self.seq = c.seq;
+        self.step = c.step;
+        self.episode = c.episode;
+        self.ep_return = c.ep_return;
+        self.ep_len = c.ep_len;
+        self.awaiting_reset = c.awaiting_reset;
+        Ok(())
+    }
+
+    /// Whether the step just written completed a transition at which the run checkpoints (every
+    /// `checkpoint.every` transitions, short of the last). The learner checkpoints the same step.
+    pub fn checkpoint_due(&self) -> bool {
+        self.checkpoint_due
+    }
+
+    /// Flush `episodes.csv` and write this world's part of the checkpoint at the current step into
+    /// `run_dir` (atomically; older ones beyond `checkpoint.keep` deleted).
+    pub fn save_checkpoint(&mut self, run_dir: &std::path::Path) -> Result<std::path::PathBuf, StreamError> {
+        self.flush()?;
+        let c = self.checkpoint();
+        Ok(common::resume::write_part(run_dir, self.step, common::resume::Part::Sim, &c, self.checkpoint_keep)?)
     }
 
     /// Write this protocol version into steps (tests of the version check only).
@@ -150,6 +240,10 @@ impl TrainingWorld {
     pub fn advance(&mut self, action: &Action, out: &mut Step) -> Result<Advance, StreamError> {
         check_seq("Action", action.seq, self.seq)?;
         action.validate(self.env.act_dim(), true)?;
+        self.checkpoint_due = false;
+        if action.flags & action_flags::CHECKPOINT != 0 {
+            return Ok(Advance::Checkpoint);
+        }
         if action.flags & action_flags::STOP != 0 {
             self.flush()?;
             return Ok(Advance::Stop);
@@ -188,6 +282,9 @@ impl TrainingWorld {
             f |= flags::SUCCESS;
         }
         self.header(out, f, o.reward);
+        self.checkpoint_due = self.checkpoint_every > 0
+            && self.step.is_multiple_of(self.checkpoint_every)
+            && self.step < self.steps_total;
         if self.flush_every > 0 && self.step.is_multiple_of(self.flush_every) {
             self.flush()?;
         }

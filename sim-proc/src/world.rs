@@ -19,8 +19,9 @@ pub const ROBOT_GROUP: Group = Group::GROUP_1;
 /// Collision group of the ground and other scene objects.
 pub const SCENE_GROUP: Group = Group::GROUP_2;
 
-/// Everything in a world that changes while it runs. Cloning it is a complete snapshot.
-#[derive(Clone)]
+/// Everything in a world that changes while it runs. Cloning it is a complete snapshot; serde writes
+/// it for resume checkpoints (rapier's `serde-serialize`, floats as exact bits).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct PhysicsState {
     /// Active-body bookkeeping.
     pub islands: IslandManager,
@@ -293,6 +294,17 @@ impl World {
     /// A complete copy of the evolving state.
     pub fn snapshot(&self) -> PhysicsState {
         self.state.clone()
+    }
+
+    /// The evolving state and the divergence flag (for a resume checkpoint).
+    pub fn resume_state(&self) -> (PhysicsState, bool) {
+        (self.state.clone(), self.diverged)
+    }
+
+    /// Continue from [`Self::resume_state`] of a world built the same way.
+    pub fn restore_resume_state(&mut self, state: &PhysicsState, diverged: bool) {
+        self.state.restore_from(state);
+        self.diverged = diverged;
     }
 
     /// Return to a snapshot taken from this world (bit-exact: the same steps then give the same bits).

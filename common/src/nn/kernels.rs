@@ -178,7 +178,9 @@ const TANH_CLAMP: f32 = 7.905_311;
 /// tanh by the [13/6] rational minimax approximation Eigen uses for `float` (max abs error ≈ 3e-7).
 #[inline(always)]
 fn tanh_v<S: Simd>(x: S::V) -> S::V {
-    let c = S::min(S::max(x, S::splat(-TANH_CLAMP)), S::splat(TANH_CLAMP));
+    // x second: min/max return their second operand when one is NaN (x86 semantics, which
+    // `Portable` copies), so NaN passes through as in torch.tanh and the divergence guard sees it.
+    let c = S::min(S::splat(TANH_CLAMP), S::max(S::splat(-TANH_CLAMP), x));
     let x2 = S::mul(c, c);
     let k = S::splat;
     let mut p = S::fma(x2, k(-2.760_768_5e-16), k(2.000_188e-13));
@@ -272,6 +274,11 @@ mod tests {
                 let e = ((*x as f64).tanh() - *y as f64).abs();
                 assert!(e < 4e-7, "{isa:?}: tanh({x}) = {y}, err {e}");
             }
+            // NaN stays NaN (a diverged weight must reach the outputs, where the guard sees it).
+            let mut y = vec![0.5, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1.0, f32::NAN, 0.0, 2.0, f32::NAN];
+            tanh_inplace(isa, &mut y);
+            assert!(y[1].is_nan() && y[5].is_nan() && y[8].is_nan(), "{isa:?}: {y:?}");
+            assert!(y[2] > 0.9999 && y[3] < -0.9999, "{isa:?}: {y:?}");
         }
     }
 

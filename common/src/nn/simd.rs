@@ -159,9 +159,9 @@ pub trait Simd: Copy + 'static {
     fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
     /// |a|.
     fn abs(a: Self::V) -> Self::V;
-    /// max(a, b).
+    /// max(a, b); `b` if either is NaN (x86 `maxps`).
     fn max(a: Self::V, b: Self::V) -> Self::V;
-    /// min(a, b).
+    /// min(a, b); `b` if either is NaN (x86 `minps`).
     fn min(a: Self::V, b: Self::V) -> Self::V;
     /// `1/√a` for positive normal lanes: AVX-512 `vrsqrt14ps` + one Newton step (≤ 2 ulp), AVX2
     /// `vrsqrtps` + one Newton step (≈ 2–3 ulp), portable `1/sqrt` (exact). Used where an exact square
@@ -243,11 +243,13 @@ impl Simd for Portable {
     }
     #[inline(always)]
     fn max(a: P8, b: P8) -> P8 {
-        map2(a, b, f32::max)
+        // As `maxps`: the second operand unless a > b (so b when either is NaN, and for ±0).
+        map2(a, b, |a, b| if a > b { a } else { b })
     }
     #[inline(always)]
     fn min(a: P8, b: P8) -> P8 {
-        map2(a, b, f32::min)
+        // As `minps`.
+        map2(a, b, |a, b| if a < b { a } else { b })
     }
     #[inline(always)]
     fn rsqrt(a: P8) -> P8 {

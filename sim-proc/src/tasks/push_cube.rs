@@ -207,7 +207,7 @@ pub struct ResetOptions {
 }
 
 /// The terms of the dense reward (`tasks.md` §3.7), as computed for the last step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
     /// ‖push point − TCP‖, 3-D, m.
     pub push_distance: f32,
@@ -630,4 +630,77 @@ pub fn tcp_in_link7() -> Pose {
 pub fn tcp_pose_at(robot: &Robot, q: &[f32]) -> Pose {
     let link7 = robot.links().iter().position(|l| l.name == "panda_link7").expect("panda_link7");
     robot.link_poses(base_pose(), q)[link7] * tcp_in_link7()
+}
+
+/// Everything of a [`PushCube`] that changes while it runs; the rest is rebuilt from the config (resume
+/// checkpoints, `common::resume`).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct PushCubeState {
+    /// rapier's evolving state.
+    pub physics: PhysicsState,
+    /// rapier quarantined a body.
+    pub world_diverged: bool,
+    /// Goal of the running episode.
+    pub goal: [f32; 2],
+    /// Goal offset latched at its reset.
+    pub goal_offset: [f32; 2],
+    /// Steps of the running episode.
+    pub elapsed: u32,
+    /// Joint positions, velocities and drive targets.
+    pub q: Vec<f32>,
+    /// Joint velocities.
+    pub qd: Vec<f32>,
+    /// Drive targets.
+    pub targets: Vec<f32>,
+    /// Current observation.
+    pub obs: Vec<f32>,
+    /// Reward terms of the last step.
+    pub terms: RewardTerms,
+    /// The episode diverged.
+    pub diverged: bool,
+}
+
+impl PushCube {
+    /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
+    /// scenario's effects at the same stream step set, to continue bit for bit).
+    pub fn state(&self) -> PushCubeState {
+        let (physics, world_diverged) = self.world.resume_state();
+        PushCubeState {
+            physics,
+            world_diverged,
+            goal: self.goal,
+            goal_offset: self.goal_offset,
+            elapsed: self.elapsed,
+            q: self.q.to_vec(),
+            qd: self.qd.to_vec(),
+            targets: self.targets.to_vec(),
+            obs: self.obs.to_vec(),
+            terms: self.terms,
+            diverged: self.diverged,
+        }
+    }
+
+    /// Continue from [`Self::state`]; errors if the sizes are not this task's.
+    pub fn restore_state(&mut self, s: &PushCubeState) -> Result<(), SimError> {
+        let sizes = [
+            (s.q.len(), self.q.len()),
+            (s.qd.len(), self.qd.len()),
+            (s.targets.len(), self.targets.len()),
+            (s.obs.len(), self.obs.len()),
+        ];
+        if let Some(&(got, expected)) = sizes.iter().find(|(g, e)| g != e) {
+            return Err(SimError::State(format!("push_cube state has a vector of {got} values, expected {expected}")));
+        }
+        self.world.restore_resume_state(&s.physics, s.world_diverged);
+        self.goal = s.goal;
+        self.goal_offset = s.goal_offset;
+        self.elapsed = s.elapsed;
+        self.q.copy_from_slice(&s.q);
+        self.qd.copy_from_slice(&s.qd);
+        self.targets.copy_from_slice(&s.targets);
+        self.obs.copy_from_slice(&s.obs);
+        self.terms = s.terms;
+        self.diverged = s.diverged;
+        Ok(())
+    }
 }

@@ -215,7 +215,7 @@ pub struct ResetOptions {
 }
 
 /// What the staged reward and success are computed from (`tasks.md` §4.6, §4.7), for the last step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
     /// Torso yaw q₀, rad.
     pub torso_yaw: f32,
@@ -663,4 +663,75 @@ pub fn tcp_poses_at(robot: &Robot, q: &[f32]) -> [Pose; 2] {
     let poses = robot.link_poses(pelvis_pose(), q);
     let at = |name: &str| poses[robot.links().iter().position(|l| l.name == name).expect("elbow-roll link")];
     [at("left_elbow_roll_link") * left_tcp_in_elbow_roll(), at("right_elbow_roll_link") * right_tcp_in_elbow_roll()]
+}
+
+/// Everything of a [`TransportBox`] that changes while it runs; the rest is rebuilt from the config (resume
+/// checkpoints, `common::resume`).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct TransportBoxState {
+    /// rapier's evolving state.
+    pub physics: PhysicsState,
+    /// rapier quarantined a body.
+    pub world_diverged: bool,
+    /// Steps of the running episode.
+    pub elapsed: u32,
+    /// Joint positions, velocities and drive targets.
+    pub q: Vec<f32>,
+    /// Joint velocities.
+    pub qd: Vec<f32>,
+    /// Drive targets.
+    pub targets: Vec<f32>,
+    /// Current observation.
+    pub obs: Vec<f32>,
+    /// Reward terms of the last step.
+    pub terms: RewardTerms,
+    /// Task-specific measurement of the last step.
+    pub hand_forces: [f32; 2],
+    /// The episode diverged.
+    pub diverged: bool,
+}
+
+impl TransportBox {
+    /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
+    /// scenario's effects at the same stream step set, to continue bit for bit).
+    pub fn state(&self) -> TransportBoxState {
+        let (physics, world_diverged) = self.world.resume_state();
+        TransportBoxState {
+            physics,
+            world_diverged,
+            elapsed: self.elapsed,
+            q: self.q.to_vec(),
+            qd: self.qd.to_vec(),
+            targets: self.targets.to_vec(),
+            obs: self.obs.to_vec(),
+            terms: self.terms,
+            hand_forces: self.hand_forces,
+            diverged: self.diverged,
+        }
+    }
+
+    /// Continue from [`Self::state`]; errors if the sizes are not this task's.
+    pub fn restore_state(&mut self, s: &TransportBoxState) -> Result<(), SimError> {
+        let sizes = [
+            (s.q.len(), self.q.len()),
+            (s.qd.len(), self.qd.len()),
+            (s.targets.len(), self.targets.len()),
+            (s.obs.len(), self.obs.len()),
+        ];
+        if let Some(&(got, expected)) = sizes.iter().find(|(g, e)| g != e) {
+            return Err(SimError::State(format!(
+                "transport_box state has a vector of {got} values, expected {expected}"
+            )));
+        }
+        self.world.restore_resume_state(&s.physics, s.world_diverged);
+        self.elapsed = s.elapsed;
+        self.q.copy_from_slice(&s.q);
+        self.qd.copy_from_slice(&s.qd);
+        self.targets.copy_from_slice(&s.targets);
+        self.obs.copy_from_slice(&s.obs);
+        self.terms = s.terms;
+        self.hand_forces = s.hand_forces;
+        self.diverged = s.diverged;
+        Ok(())
+    }
 }
