@@ -232,13 +232,16 @@ fn on_failure_policy_restarts_after_a_kill_and_finishes_exactly() {
     let mut sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
     let run_dir = out.join("restart/5");
     wait_for_checkpoint(&run_dir, random_step() / 1000 * 1000, &mut sup);
-    for victim in ["sim-proc", "eval-proc"] {
-        let pid = pid_of(victim, &run_dir).unwrap_or_else(|| panic!("{victim} not running"));
+    let names = ["sim-proc", "learner-proc", "eval-proc"];
+    let pipeline = || names.map(|n| pid_of(n, &run_dir));
+    for victim in 0..names.len() {
+        let before = pipeline();
+        let pid = before[victim].unwrap_or_else(|| panic!("{} not running", names[victim]));
         kill(pid, libc::SIGKILL);
-        // The next victim belongs to the restarted pipeline.
+        // The next victim belongs to the restarted pipeline: wait for three new processes.
         let t0 = Instant::now();
-        while pid_of(victim, &run_dir).is_none_or(|p| p == pid) {
-            assert!(t0.elapsed() < Duration::from_secs(30), "{victim} was not restarted");
+        while !pipeline().iter().zip(&before).all(|(now, old)| now.is_some() && now != old) {
+            assert!(t0.elapsed() < Duration::from_secs(30), "the pipeline was not restarted after {}", names[victim]);
             std::thread::sleep(Duration::from_millis(5));
         }
     }
@@ -246,10 +249,11 @@ fn on_failure_policy_restarts_after_a_kill_and_finishes_exactly() {
     let err = stderr(&o);
     assert!(o.status.success(), "restarted run failed: {err}");
     assert!(err.contains("sim-proc died") && err.contains("restart 1 of 3"), "{err}");
-    assert!(err.contains("eval-proc died") && err.contains("restart 2 of 3"), "{err}");
+    assert!(err.contains("learner-proc died") && err.contains("restart 2 of 3"), "{err}");
+    assert!(err.contains("eval-proc died") && err.contains("restart 3 of 3"), "{err}");
     assert_same_as(&run_dir, &reference);
     let summary = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
-    assert!(summary.contains("\"restarts\": 2"), "{summary}");
+    assert!(summary.contains("\"restarts\": 3"), "{summary}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -242,5 +242,37 @@ fn sweep_then_report_then_resume() {
             assert_eq!(&std::fs::read(r.join("eval.csv")).unwrap(), eval, "{} was rerun", r.display());
         }
     }
+
+    // 5. A sweep stopped by Ctrl-C mid-run leaves a checkpoint; the next sweep resumes that run from it
+    // (not from scratch) and ends with the same evaluations.
+    std::fs::write(victim.join("eval.csv"), cut.join("\n") + "\n").unwrap();
+    let mut sweep = Command::new(streamrl())
+        .args(sweep_args)
+        .current_dir(&dir)
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    // The run starts from scratch (no checkpoint yet); stop it once it has evaluated twice.
+    while eval_rows_now(victim) < 3 || victim.join("run.json").exists() {
+        assert!(sweep.try_wait().unwrap().is_none(), "the sweep ended before it could be interrupted");
+        assert!(t0.elapsed().as_secs() < 120, "the rerun did not start");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    // SAFETY: SIGINT to our own child, as Ctrl-C would.
+    unsafe { libc::kill(sweep.id() as i32, libc::SIGINT) };
+    let out = sweep.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let checkpoint = common::resume::newest_valid(victim).step.expect("the interrupted run left a checkpoint");
+    let err = streamrl_ok(&dir, &sweep_args);
+    assert!(plan_line(&err).contains(": 4 complete (skipped), 1 incomplete"), "{}", plan_line(&err));
+    assert!(err.contains(&format!("from step {checkpoint}")), "the run was not resumed: {err}");
+    assert_eq!(deterministic_columns(victim), full, "the resumed run gives the same evaluations");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Rows of an eval.csv being written (0 if there is none yet).
+fn eval_rows_now(run: &Path) -> usize {
+    std::fs::read_to_string(run.join("eval.csv")).map_or(0, |t| t.lines().count().saturating_sub(1))
 }

@@ -54,6 +54,9 @@ pub enum StreamError {
     /// A checkpoint could not be written or read.
     #[error(transparent)]
     State(#[from] StateError),
+    /// A resume checkpoint that is not of this run's config.
+    #[error("resume checkpoint does not fit this run: {0}")]
+    Mismatch(&'static str),
 }
 
 /// An answer as sent (or withheld at a clean shutdown), resent first when a run resumes.
@@ -243,13 +246,11 @@ impl LearnerStream {
     /// Continue from a checkpoint of a run of the same config. The caller then republishes
     /// [`Self::unevaluated`] and sends [`Self::write_answer`] before receiving the next step.
     pub fn restore(&mut self, c: LearnerCheckpoint) -> Result<(), StreamError> {
-        let obs_dim = self.obs.len();
-        let bad = |message| Err(StreamError::Protocol { seq: c.expect_seq, message });
         if c.seed != self.seed {
-            return bad("checkpoint of another seed");
+            return Err(StreamError::Mismatch("it was written by a run of another seed"));
         }
-        if c.obs.len() != obs_dim || c.action.len() != self.action.len() || c.next_eval > self.eval_steps.len() {
-            return bad("checkpoint of another task or schedule");
+        if c.obs.len() != self.obs.len() || c.action.len() != self.action.len() || c.next_eval > self.eval_steps.len() {
+            return Err(StreamError::Mismatch("it was written for another task or evaluation schedule"));
         }
         self.learner.restore(c.learner)?;
         self.next_eval = c.next_eval;

@@ -22,6 +22,6 @@ pub mod stream;
 pub mod tasks;
 pub mod world;
 
-pub use env::{Env, StepOutcome};
+pub use env::{Env, EnvState, StepOutcome, TaskState};
 pub use error::SimError;
 pub use tasks::quadruped_reach::ResetOptions;

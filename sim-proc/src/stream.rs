@@ -62,7 +62,7 @@ pub struct SimCheckpoint {
     /// Config seed, checked on restore.
     pub seed: u64,
     /// The world.
-    pub env: crate::env::EnvState,
+    pub env: crate::EnvState,
     /// Reset draws.
     pub rng: StreamRng,
     /// Sequence number of the last step written.

@@ -13,6 +13,49 @@ use rapier3d::prelude::*;
 
 use common::rng::StreamRng;
 
+use crate::error::SimError;
+use crate::world::{PhysicsState, World};
+
+/// The evolving state every task has: rapier's state and the episode's joint and observation buffers
+/// (each task's state adds its goal, counters and reward terms). For resume checkpoints.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeState {
+    /// rapier's evolving state.
+    pub physics: PhysicsState,
+    /// rapier quarantined a body.
+    pub world_diverged: bool,
+    /// Joint positions, joint velocities, drive targets and the observation, in that order.
+    pub buffers: [Vec<f32>; 4],
+}
+
+impl EpisodeState {
+    /// Copy of a world's state and a task's buffers.
+    pub fn save(world: &World, buffers: [&[f32]; 4]) -> Self {
+        let (physics, world_diverged) = world.resume_state();
+        Self { physics, world_diverged, buffers: buffers.map(<[f32]>::to_vec) }
+    }
+
+    /// Put it back into a task built from the same config; errors (naming `task`) if a buffer has
+    /// another size.
+    pub fn restore(&self, task: &str, world: &mut World, buffers: [&mut [f32]; 4]) -> Result<(), SimError> {
+        const NAMES: [&str; 4] = ["joint positions", "joint velocities", "drive targets", "observation"];
+        for ((saved, now), name) in self.buffers.iter().zip(&buffers).zip(NAMES) {
+            if saved.len() != now.len() {
+                return Err(SimError::State(format!(
+                    "{task}: {} saved {name}, this task has {}",
+                    saved.len(),
+                    now.len()
+                )));
+            }
+        }
+        world.restore_resume_state(&self.physics, self.world_diverged);
+        for (saved, now) in self.buffers.iter().zip(buffers) {
+            now.copy_from_slice(saved);
+        }
+        Ok(())
+    }
+}
+
 /// One of the simulated tasks.
 pub enum Task {
     /// ManiSkill3 AnymalC-Reach-v1.

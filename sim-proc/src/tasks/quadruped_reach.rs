@@ -8,6 +8,7 @@ use std::path::Path;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
+use super::EpisodeState;
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
@@ -489,27 +490,17 @@ pub fn standing_pose() -> Pose {
 /// checkpoints, `common::resume`).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct QuadrupedReachState {
-    /// rapier's evolving state.
-    pub physics: PhysicsState,
-    /// rapier quarantined a body.
-    pub world_diverged: bool,
+    /// rapier's state and the joint and observation buffers.
+    pub episode: EpisodeState,
     /// Goal of the running episode.
     pub goal: [f32; 2],
     /// Goal offset latched at its reset.
     pub goal_offset: [f32; 2],
     /// Steps of the running episode.
     pub elapsed: u32,
-    /// Joint positions, velocities and drive targets.
-    pub q: Vec<f32>,
-    /// Joint velocities.
-    pub qd: Vec<f32>,
-    /// Drive targets.
-    pub targets: Vec<f32>,
-    /// Current observation.
-    pub obs: Vec<f32>,
     /// Reward terms of the last step.
     pub terms: RewardTerms,
-    /// Task-specific measurement of the last step.
+    /// Vertical contact force on the base in the last step.
     pub base_force: f32,
     /// The episode diverged.
     pub diverged: bool,
@@ -519,17 +510,11 @@ impl QuadrupedReach {
     /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
     /// scenario's effects at the same stream step set, to continue bit for bit).
     pub fn state(&self) -> QuadrupedReachState {
-        let (physics, world_diverged) = self.world.resume_state();
         QuadrupedReachState {
-            physics,
-            world_diverged,
+            episode: EpisodeState::save(&self.world, [&self.q, &self.qd, &self.targets, &self.obs]),
             goal: self.goal,
             goal_offset: self.goal_offset,
             elapsed: self.elapsed,
-            q: self.q.to_vec(),
-            qd: self.qd.to_vec(),
-            targets: self.targets.to_vec(),
-            obs: self.obs.to_vec(),
             terms: self.terms,
             base_force: self.base_force,
             diverged: self.diverged,
@@ -538,25 +523,11 @@ impl QuadrupedReach {
 
     /// Continue from [`Self::state`]; errors if the sizes are not this task's.
     pub fn restore_state(&mut self, s: &QuadrupedReachState) -> Result<(), SimError> {
-        let sizes = [
-            (s.q.len(), self.q.len()),
-            (s.qd.len(), self.qd.len()),
-            (s.targets.len(), self.targets.len()),
-            (s.obs.len(), self.obs.len()),
-        ];
-        if let Some(&(got, expected)) = sizes.iter().find(|(g, e)| g != e) {
-            return Err(SimError::State(format!(
-                "quadruped_reach state has a vector of {got} values, expected {expected}"
-            )));
-        }
-        self.world.restore_resume_state(&s.physics, s.world_diverged);
+        let buffers = [&mut self.q[..], &mut self.qd[..], &mut self.targets[..], &mut self.obs[..]];
+        s.episode.restore("quadruped-reach", &mut self.world, buffers)?;
         self.goal = s.goal;
         self.goal_offset = s.goal_offset;
         self.elapsed = s.elapsed;
-        self.q.copy_from_slice(&s.q);
-        self.qd.copy_from_slice(&s.qd);
-        self.targets.copy_from_slice(&s.targets);
-        self.obs.copy_from_slice(&s.obs);
         self.terms = s.terms;
         self.base_force = s.base_force;
         self.diverged = s.diverged;

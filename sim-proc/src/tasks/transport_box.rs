@@ -9,7 +9,7 @@ use std::path::Path;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
-use super::{MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs};
+use super::{EpisodeState, MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs};
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
@@ -669,23 +669,13 @@ pub fn tcp_poses_at(robot: &Robot, q: &[f32]) -> [Pose; 2] {
 /// checkpoints, `common::resume`).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct TransportBoxState {
-    /// rapier's evolving state.
-    pub physics: PhysicsState,
-    /// rapier quarantined a body.
-    pub world_diverged: bool,
+    /// rapier's state and the joint and observation buffers.
+    pub episode: EpisodeState,
     /// Steps of the running episode.
     pub elapsed: u32,
-    /// Joint positions, velocities and drive targets.
-    pub q: Vec<f32>,
-    /// Joint velocities.
-    pub qd: Vec<f32>,
-    /// Drive targets.
-    pub targets: Vec<f32>,
-    /// Current observation.
-    pub obs: Vec<f32>,
     /// Reward terms of the last step.
     pub terms: RewardTerms,
-    /// Task-specific measurement of the last step.
+    /// Contact forces on the hands in the last step.
     pub hand_forces: [f32; 2],
     /// The episode diverged.
     pub diverged: bool,
@@ -695,15 +685,9 @@ impl TransportBox {
     /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
     /// scenario's effects at the same stream step set, to continue bit for bit).
     pub fn state(&self) -> TransportBoxState {
-        let (physics, world_diverged) = self.world.resume_state();
         TransportBoxState {
-            physics,
-            world_diverged,
+            episode: EpisodeState::save(&self.world, [&self.q, &self.qd, &self.targets, &self.obs]),
             elapsed: self.elapsed,
-            q: self.q.to_vec(),
-            qd: self.qd.to_vec(),
-            targets: self.targets.to_vec(),
-            obs: self.obs.to_vec(),
             terms: self.terms,
             hand_forces: self.hand_forces,
             diverged: self.diverged,
@@ -712,23 +696,9 @@ impl TransportBox {
 
     /// Continue from [`Self::state`]; errors if the sizes are not this task's.
     pub fn restore_state(&mut self, s: &TransportBoxState) -> Result<(), SimError> {
-        let sizes = [
-            (s.q.len(), self.q.len()),
-            (s.qd.len(), self.qd.len()),
-            (s.targets.len(), self.targets.len()),
-            (s.obs.len(), self.obs.len()),
-        ];
-        if let Some(&(got, expected)) = sizes.iter().find(|(g, e)| g != e) {
-            return Err(SimError::State(format!(
-                "transport_box state has a vector of {got} values, expected {expected}"
-            )));
-        }
-        self.world.restore_resume_state(&s.physics, s.world_diverged);
+        let buffers = [&mut self.q[..], &mut self.qd[..], &mut self.targets[..], &mut self.obs[..]];
+        s.episode.restore("transport-box", &mut self.world, buffers)?;
         self.elapsed = s.elapsed;
-        self.q.copy_from_slice(&s.q);
-        self.qd.copy_from_slice(&s.qd);
-        self.targets.copy_from_slice(&s.targets);
-        self.obs.copy_from_slice(&s.obs);
         self.terms = s.terms;
         self.hand_forces = s.hand_forces;
         self.diverged = s.diverged;
