@@ -173,7 +173,7 @@ fn main() -> ExitCode {
         Err(e) => {
             if matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)) {
                 eprintln!("streamrl: {e}");
-                return ExitCode::from(130);
+                return ExitCode::from(common::process::EXIT_INTERRUPTED);
             }
             eprintln!("streamrl: error: {e:#}");
             ExitCode::FAILURE

@@ -3,8 +3,11 @@
 //! The supervisor cleans the run's iceoryx2 namespace of any earlier killed run, opens its own
 //! subscribers (progress and eval reports), spawns sim-proc, learner-proc and eval-proc (found next to
 //! its own executable) in their own process group with logs in `<run-dir>/logs/`, and polls them every
-//! 20 ms: a child that dies makes it stop the others, remove the namespace and fail naming the child;
-//! Ctrl-C is forwarded as SIGTERM, a clean shutdown that flushes results.
+//! 20 ms: a child that dies makes it stop the others, remove the namespace and fail naming the child,
+//! or, with `supervisor.restart = "on-failure"`, resume the whole pipeline from the newest checkpoint
+//! (after a backoff, up to `max_restarts` times; a diverged learner is never restarted). Ctrl-C is
+//! forwarded as SIGTERM, learner-proc first: a clean shutdown that checkpoints the current step and
+//! flushes results. `streamrl run --resume` starts from [`prepare_resume`].
 
 use std::io::IsTerminal;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -16,6 +19,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use common::config::RestartPolicy;
 use common::ipc::{self, Namespace, REPORT_BUFFER, names};
+use common::process::{EXIT_DIVERGED, EXIT_INTERRUPTED};
 use common::records::StreamTiming;
 use common::wire::{EvalReport, Phase, Status};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -60,14 +64,10 @@ pub enum RunFailure {
     Interrupted,
 }
 
-/// Exit code of learner-proc after a divergence (a non-finite TD error, weight or action): not
-/// restarted, as the same state would diverge again at the same step.
-pub const EXIT_DIVERGED: i32 = 3;
-
 impl RunFailure {
     /// Whether the restart policy may restart after this failure.
     fn restartable(&self) -> bool {
-        matches!(self, RunFailure::ChildDied { name, code, .. } if !(*name == "learner-proc" && *code == Some(EXIT_DIVERGED)))
+        matches!(self, RunFailure::ChildDied { name, code, .. } if !(*name == "learner-proc" && *code == Some(EXIT_DIVERGED as i32)))
     }
 }
 
@@ -402,7 +402,7 @@ fn supervise(
                 None => running += 1,
                 Some(s) => {
                     procs[i].exit = Some(s);
-                    if s.code() == Some(130) {
+                    if s.code() == Some(EXIT_INTERRUPTED as i32) {
                         // Someone asked it to stop (SIGTERM): the whole run stops cleanly.
                         shut_down(&mut procs);
                         progress.finish();

@@ -6,6 +6,13 @@ use std::path::PathBuf;
 use crate::config::{RunConfig, WaitMode};
 use crate::ipc::{Namespace, Waiter};
 
+/// Exit code of a process stopped by a termination request (SIGTERM/SIGINT), as shells report it.
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+/// Exit code of learner-proc after a divergence (a non-finite TD error, weight or action). The
+/// supervisor does not restart it: resumed from the same state it would diverge again at the same step.
+pub const EXIT_DIVERGED: u8 = 3;
+
 /// Arguments shared by sim-proc, learner-proc and eval-proc (the supervisor passes them).
 #[derive(Debug, Clone, clap::Parser)]
 pub struct ProcArgs {

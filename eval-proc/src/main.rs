@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, Qos, REPORT_BUFFER, SnapshotInbox, names};
-use common::process::{ProcArgs, init_logging};
+use common::process::{EXIT_INTERRUPTED, ProcArgs, init_logging};
 use common::records::{EvalCsv, Latency, read_eval_rows};
 use common::wire::{EvalReport, WireError};
 use eval_proc::Evaluator;
@@ -62,7 +62,7 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             Ok(s) => s,
             Err(ipc::IpcError::Interrupted) => {
                 tracing::warn!("eval-proc: interrupted after {} of {} evaluations", next.unwrap_or(0), expected.len());
-                return Ok(ExitCode::from(130));
+                return Ok(ExitCode::from(EXIT_INTERRUPTED));
             }
             Err(e) => return Err(e.into()),
         };

@@ -10,7 +10,7 @@ use anyhow::Context;
 use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, LearnerPorts, Qos};
-use common::process::{ProcArgs, init_logging};
+use common::process::{EXIT_DIVERGED, EXIT_INTERRUPTED, ProcArgs, init_logging};
 use common::records::{Latency, StreamTiming};
 use common::resume::{self, Part};
 use common::wire::{Action, PROTOCOL_VERSION, Status, snapshot_len};
@@ -33,9 +33,6 @@ fn main() -> ExitCode {
         }
     }
 }
-
-/// Exit code of a diverged learner: the supervisor does not restart it (it would diverge again).
-const EXIT_DIVERGED: u8 = 3;
 
 fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
@@ -225,5 +222,5 @@ fn interrupted(args: &ProcArgs, stream: &mut LearnerStream, latency: &Latency) -
     stream.learner().save(&path)?;
     latency.write(&args.run_dir, "learner")?;
     tracing::warn!("learner-proc: interrupted at update {}; weights in {}", stream.step_count(), path.display());
-    Ok(ExitCode::from(130))
+    Ok(ExitCode::from(EXIT_INTERRUPTED))
 }

@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, STREAM_BUFFER, names};
-use common::process::{ProcArgs, init_logging};
+use common::process::{EXIT_INTERRUPTED, ProcArgs, init_logging};
 use common::records::EpisodesCsv;
 use common::resume;
 use common::wire::{Action, Step};
@@ -64,7 +64,7 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             Err(ipc::IpcError::Interrupted) => {
                 world.flush()?;
                 tracing::warn!("sim-proc: interrupted at step {}", world.step_count());
-                return Ok(ExitCode::from(130));
+                return Ok(ExitCode::from(EXIT_INTERRUPTED));
             }
             Err(e) => return Err(e.into()),
         };
@@ -81,7 +81,7 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             let path = world.save_checkpoint(&args.run_dir)?;
             world.latency.write(&args.run_dir, "sim")?;
             tracing::warn!("sim-proc: clean shutdown at step {}; state in {}", world.step_count(), path.display());
-            return Ok(ExitCode::from(130));
+            return Ok(ExitCode::from(EXIT_INTERRUPTED));
         }
         if !sent {
             break;
