@@ -73,17 +73,23 @@ impl RunFailure {
 
 /// Get a run directory ready to continue from its newest valid checkpoint: pick it (reporting damaged
 /// newer ones), and cut `eval.csv` and `episodes.csv` back to the rows up to its step, so that no row
-/// is lost or written twice. `None`: no usable checkpoint, the run starts from the beginning.
+/// is lost or written twice. `None`: no checkpoint yet, the run starts from the beginning; an error if
+/// there are checkpoints but none is usable.
 pub fn prepare_resume(dir: &Path) -> anyhow::Result<Option<u64>> {
     let newest = common::resume::newest_valid(dir);
+    let Some(k) = newest.step else {
+        if !newest.skipped.is_empty() {
+            // Never throw a long run's progress away silently: damaged or incompatible checkpoints
+            // need a decision (rerun without --resume to start over).
+            bail!("{}: no usable checkpoint:\n{}", dir.display(), newest.skipped.join("\n"));
+        }
+        eprintln!("streamrl: no checkpoint in {} yet; starting from the beginning", dir.display());
+        return Ok(None);
+    };
     for s in &newest.skipped {
         tracing::warn!("{s}; using an older one");
         eprintln!("streamrl: warning: {s}; using an older one");
     }
-    let Some(k) = newest.step else {
-        eprintln!("streamrl: no usable checkpoint in {}; starting from the beginning", dir.display());
-        return Ok(None);
-    };
     let evals = common::records::truncate_rows(&dir.join("eval.csv"), 0, k)?;
     let episodes = common::records::truncate_rows(&dir.join("episodes.csv"), 1, k)?;
     eprintln!("streamrl: resuming {} from step {k} ({evals} evaluations, {episodes} episodes kept)", dir.display());

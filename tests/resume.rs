@@ -275,6 +275,20 @@ fn divergence_stops_the_learner_naming_step_and_quantity_and_is_not_restarted() 
     assert!(!evals.to_lowercase().contains("nan"), "{evals}");
     assert_eq!(list_steps(&run_dir, Part::Learner).last(), Some(&2000));
     assert_eq!(common::resume::newest_valid(&run_dir).step, Some(2000));
+    // With every checkpoint damaged, --resume refuses (a long run's progress is never dropped silently).
+    let saved: Vec<(PathBuf, Vec<u8>)> = list_steps(&run_dir, Part::Learner)
+        .into_iter()
+        .map(|k| part_path(&run_dir, k, Part::Learner))
+        .map(|p| (p.clone(), std::fs::read(&p).unwrap()))
+        .collect();
+    for (p, bytes) in &saved {
+        std::fs::write(p, &bytes[..bytes.len() - 1]).unwrap();
+    }
+    let r = run(&["run", "--resume", run_dir.to_str().unwrap(), "--quiet"], &[]);
+    assert!(!r.status.success() && stderr(&r).contains("no usable checkpoint"), "{}", stderr(&r));
+    for (p, bytes) in &saved {
+        std::fs::write(p, bytes).unwrap();
+    }
     // Resumed without the fault, it finishes as an uninterrupted run.
     let reference = reference(&dir, &cfg, "diverge");
     let r = run(&["run", "--resume", run_dir.to_str().unwrap(), "--quiet"], &[]);
