@@ -613,7 +613,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
         .collect();
     let n_eval = jobs.iter().filter(|j| j.kind == JobKind::Evaluate).count();
     eprintln!(
-        "streamrl sweep: {} runs + {} evaluations: {} complete (skipped), {} incomplete (restarted from scratch), \
+        "streamrl sweep: {} runs + {} evaluations: {} complete (skipped), {} incomplete (resumed or restarted), \
          {} changed, {} new; {} at a time",
         jobs.len() - n_eval,
         n_eval,
