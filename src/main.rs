@@ -119,6 +119,11 @@ enum Cmd {
         #[arg(long)]
         quiet: bool,
     },
+    /// Recompute a finished soak's verdict, soak.json and soak.png from its soak.csv.
+    SoakReport {
+        /// The soak's run directory, e.g. results/soak/soak-quadruped-adaptive-obgd-ln/0.
+        dir: PathBuf,
+    },
     /// Benchmarks (ratios against a baseline measured in the same command).
     Bench {
         #[command(subcommand)]
@@ -283,6 +288,14 @@ fn real_main() -> anyhow::Result<()> {
             let (verdict, dir) = streamrl::soak::run(&config, &opts)?;
             println!("{verdict}");
             eprintln!("streamrl: soak.csv, soak.json and soak.png in {}", dir.display());
+            if !verdict.pass {
+                anyhow::bail!("the soak missed its targets");
+            }
+            Ok(())
+        }
+        Cmd::SoakReport { dir } => {
+            let verdict = streamrl::soak::report(&dir)?;
+            println!("{verdict}");
             if !verdict.pass {
                 anyhow::bail!("the soak missed its targets");
             }

@@ -33,7 +33,7 @@ const MAX_RSS_GROWTH: f64 = 0.05;
 const MAX_DRIFT: f64 = 0.10;
 
 /// One row of `soak.csv`.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Sample {
     /// Seconds since the run started.
     pub t_s: f64,
@@ -359,18 +359,44 @@ where
         ),
         ("eval lag (thousand steps)", vec![("lag", blue, Box::new(|s: &Sample| s.eval_lag_steps as f64 / 1e3))]),
     ];
-    for ((desc, series), area) in panels.iter().zip(body.split_evenly((2, 2))) {
-        let y_max = series.iter().flat_map(|(_, _, f)| samples.iter().map(f)).fold(0.0, f64::max).max(1e-3) * 1.15;
-        let mut chart = ChartBuilder::on(&area)
-            .margin(16)
-            .x_label_area_size(56)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0.0..t_max, 0.0..y_max)
-            .map_err(e)?;
+    for (i, ((desc, series), area)) in panels.iter().zip(body.split_evenly((2, 2))).enumerate() {
+        let values = || series.iter().flat_map(|(_, _, f)| samples.iter().map(f));
+        let y_max = values().fold(0.0, f64::max).max(1e-3) * 1.15;
+        let mut chart = ChartBuilder::on(&area);
+        chart.margin(16).x_label_area_size(56).y_label_area_size(90);
+        // Thin lines: a thick polyline's joins spike at the sawtooth of a dense series.
+        let line = |c: &RGBColor| c.stroke_width(1);
+        if i == 2 {
+            // Latency spans milliseconds of contention to a few hundred µs: log scale.
+            let y_min = values().fold(f64::INFINITY, f64::min).max(1.0) * 0.8;
+            let y_max = y_max.max(y_min * 10.0);
+            let mut chart = chart.build_cartesian_2d(0.0..t_max, (y_min..y_max).log_scale()).map_err(e)?;
+            chart
+                .configure_mesh()
+                .x_desc("time (minutes)")
+                .y_desc(*desc)
+                .y_label_formatter(&|v| format!("{v:.0}"))
+                .label_style((FONT, 17))
+                .axis_desc_style((FONT, 20))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(e)?;
+            for (name, color, f) in series {
+                chart
+                    .draw_series(LineSeries::new(samples.iter().map(|s| (minutes(s), f(s))), line(color)))
+                    .map_err(e)?
+                    .label(*name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+            }
+            legend(&mut chart).map_err(e)?;
+            continue;
+        }
+        let mut chart = chart.build_cartesian_2d(0.0..t_max, 0.0..y_max).map_err(e)?;
         chart
             .configure_mesh()
             .x_desc("time (minutes)")
             .y_desc(*desc)
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style((FONT, 17))
             .axis_desc_style((FONT, 20))
             .light_line_style(RGBColor(235, 235, 235))
@@ -378,22 +404,49 @@ where
             .map_err(e)?;
         for (name, color, f) in series {
             chart
-                .draw_series(LineSeries::new(samples.iter().map(|s| (minutes(s), f(s))), color.stroke_width(2)))
+                .draw_series(LineSeries::new(samples.iter().map(|s| (minutes(s), f(s))), line(color)))
                 .map_err(e)?
                 .label(*name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font((FONT, 17))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.3))
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart).map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
+}
+
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .label_font((FONT, 17))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .draw()
+}
+
+/// Recompute the verdict, `soak.json` and `soak.png` of a finished soak from its `soak.csv`
+/// (`streamrl soak-report`).
+pub fn report(run_dir: &Path) -> anyhow::Result<Verdict> {
+    let cfg = common::config::RunConfig::load(&run_dir.join("config.toml"))?;
+    let csv_path = run_dir.join("soak.csv");
+    let mut rd = csv::Reader::from_path(&csv_path).with_context(|| format!("reading {}", csv_path.display()))?;
+    let samples: Vec<Sample> =
+        rd.deserialize().collect::<Result<_, _>>().with_context(|| format!("parsing {}", csv_path.display()))?;
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("run.json"))?)?;
+    let wall = run["wall_seconds"].as_f64().unwrap_or(0.0);
+    let v = verdict(&samples, run_dir, &cfg.eval.eval_steps(cfg.steps), wall)?;
+    write_outputs(&v, &samples, run_dir)?;
+    Ok(v)
+}
+
+fn write_outputs(v: &Verdict, samples: &[Sample], run_dir: &Path) -> anyhow::Result<()> {
+    let json = run_dir.join("soak.json");
+    let mut f = std::fs::File::create(&json).with_context(|| format!("creating {}", json.display()))?;
+    writeln!(f, "{}", serde_json::to_string_pretty(v)?)?;
+    plot(samples, &run_dir.join("soak.png"))
 }
 
 /// Options of a soak.
@@ -440,10 +493,7 @@ pub fn run(config: &Path, opts: &SoakOptions) -> anyhow::Result<(Verdict, PathBu
     }
     let expected = run.cfg.eval.eval_steps(run.cfg.steps);
     let v = verdict(&sampler.samples, &run.dir, &expected, summary.wall_seconds)?;
-    let json = run.dir.join("soak.json");
-    let mut f = std::fs::File::create(&json).with_context(|| format!("creating {}", json.display()))?;
-    writeln!(f, "{}", serde_json::to_string_pretty(&v)?)?;
-    plot(&sampler.samples, &run.dir.join("soak.png"))?;
+    write_outputs(&v, &sampler.samples, &run.dir)?;
     Ok((v, run.dir))
 }
 
