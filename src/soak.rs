@@ -18,6 +18,8 @@ use anyhow::{Context, anyhow};
 use common::ipc::Namespace;
 use common::wire::{EvalReport, Status};
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -364,60 +366,48 @@ where
         let y_max = values().fold(0.0, f64::max).max(1e-3) * 1.15;
         let mut chart = ChartBuilder::on(&area);
         chart.margin(16).x_label_area_size(56).y_label_area_size(90);
-        // Thin lines: a thick polyline's joins spike at the sawtooth of a dense series.
-        let line = |c: &RGBColor| c.stroke_width(1);
         if i == 2 {
             // Latency spans milliseconds of contention to a few hundred µs: log scale.
             let y_min = values().fold(f64::INFINITY, f64::min).max(1.0) * 0.8;
             let y_max = y_max.max(y_min * 10.0);
             let mut chart = chart.build_cartesian_2d(0.0..t_max, (y_min..y_max).log_scale()).map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc("time (minutes)")
-                .y_desc(*desc)
-                .y_label_formatter(&|v| format!("{v:.0}"))
-                .label_style((FONT, 17))
-                .axis_desc_style((FONT, 20))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(e)?;
-            for (name, color, f) in series {
-                chart
-                    .draw_series(LineSeries::new(samples.iter().map(|s| (minutes(s), f(s))), line(color)))
-                    .map_err(e)?
-                    .label(*name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
-            }
-            legend(&mut chart).map_err(e)?;
-            continue;
+            draw_panel(&mut chart, desc, series, samples).map_err(e)?;
+        } else {
+            let mut chart = chart.build_cartesian_2d(0.0..t_max, 0.0..y_max).map_err(e)?;
+            draw_panel(&mut chart, desc, series, samples).map_err(e)?;
         }
-        let mut chart = chart.build_cartesian_2d(0.0..t_max, 0.0..y_max).map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc("time (minutes)")
-            .y_desc(*desc)
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((FONT, 17))
-            .axis_desc_style((FONT, 20))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(e)?;
-        for (name, color, f) in series {
-            chart
-                .draw_series(LineSeries::new(samples.iter().map(|s| (minutes(s), f(s))), line(color)))
-                .map_err(e)?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
-        }
-        legend(&mut chart).map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
 }
 
-fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
-    chart: &mut ChartContext<'a, DB, CT>,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+/// Mesh, one thin line per series (a thick polyline's joins spike at the sawtooth of a dense series),
+/// legend.
+fn draw_panel<'a, DB: DrawingBackend + 'a, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+    desc: &str,
+    series: &Series,
+    samples: &[Sample],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .x_desc("time (minutes)")
+        .y_desc(desc)
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style((FONT, 17))
+        .axis_desc_style((FONT, 20))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for (name, color, f) in series {
+        let color = *color;
+        chart
+            .draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s / 60.0, f(s))), color.stroke_width(1)))?
+            .label(name.to_string())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+    }
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::LowerRight)
