@@ -8,6 +8,12 @@
 //! `soak.json` and `soak.png` and prints a verdict: each process's RSS growth and the steps/s drift
 //! between the first and the last tenth of the run (the first tenth is the warm-up), shared-memory
 //! growth, evaluations lost or repeated, and non-finite results.
+//!
+//! Shared machines drift too: on these VMs the same work runs ±15 % faster or slower from one hour to
+//! the next. So each sample also probes a [`Gauge`] (a fixed slice of the run's own work, identical
+//! every time, on this process's CPU clock), and the throughput target is judged on a steady machine:
+//! the steps/s drift times the gauge's own change (the standards' "ratio against a baseline run in the
+//! same command"). The raw drift is printed next to it.
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -23,6 +29,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use crate::gauge::Gauge;
 use crate::report::{FONT, register_font};
 use crate::run_dir::{Overrides, RunDir};
 use crate::supervisor::{self, Observer, Options};
@@ -63,6 +70,9 @@ pub struct Sample {
     pub learner_cpu_pct: f64,
     /// eval-proc CPU, % of one core.
     pub eval_cpu_pct: f64,
+    /// CPU µs per step of the machine gauge at this sample (0: not measured, e.g. an older soak.csv).
+    #[serde(default)]
+    pub gauge_cpu_us: f64,
 }
 
 impl Sample {
@@ -102,6 +112,7 @@ struct Sampler {
     progress: bool,
     last_line: Instant,
     error: Option<anyhow::Error>,
+    gauge: Gauge,
 }
 
 impl Sampler {
@@ -142,12 +153,13 @@ impl Sampler {
                 _ => {}
             }
         }
+        s.gauge_cpu_us = self.gauge.probe().context("probing the machine gauge")?;
         self.csv.serialize(&s)?;
         self.csv.flush()?;
         if self.progress && self.last_line.elapsed() > Duration::from_secs(60) {
             self.last_line = now;
             eprintln!(
-                "soak: {:.0} s, step {} ({:.0} steps/s), RSS sim/learner/eval {:.1}/{:.1}/{:.1} MiB, step p99 {:.0} µs, eval lag {}",
+                "soak: {:.0} s, step {} ({:.0} steps/s), RSS sim/learner/eval {:.1}/{:.1}/{:.1} MiB, step p99 {:.0} µs, eval lag {}, gauge {:.0} µs",
                 s.t_s,
                 s.step,
                 s.steps_per_s,
@@ -155,7 +167,8 @@ impl Sampler {
                 s.learner_rss_mib,
                 s.eval_rss_mib,
                 s.step_p99_us,
-                s.eval_lag_steps
+                s.eval_lag_steps,
+                s.gauge_cpu_us
             );
         }
         self.samples.push(s);
@@ -205,6 +218,13 @@ pub struct Verdict {
     pub steps_per_s_first_last: (f64, f64),
     /// Last tenth over first tenth, minus 1.
     pub steps_per_s_drift: f64,
+    /// The gauge's CPU µs per step, median over the first and the last tenth (0: not measured).
+    pub gauge_cpu_us_first_last: (f64, f64),
+    /// How much faster the machine ran the gauge in the last tenth than in the first (first ÷ last − 1).
+    pub machine_speedup: Option<f64>,
+    /// The steps/s drift on a steady machine, `(1 + drift) / (1 + machine_speedup) − 1`: what the
+    /// target judges when the gauge was measured, else the raw drift does.
+    pub steady_drift: Option<f64>,
     /// Shared-memory bytes at the first and the last sample.
     pub shm_bytes_first_last: (u64, u64),
     /// Step p99 (µs), median over the samples of the first and the last tenth.
@@ -248,6 +268,10 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
         .collect();
     let rate = (mean(first.iter().map(|s| s.steps_per_s)), mean(last.iter().map(|s| s.steps_per_s)));
     let drift = rate.1 / rate.0.max(1e-9) - 1.0;
+    let gauge = (median(first.iter().map(|s| s.gauge_cpu_us)), median(last.iter().map(|s| s.gauge_cpu_us)));
+    let machine_speedup = (gauge.0 > 0.0 && gauge.1 > 0.0).then(|| gauge.0 / gauge.1 - 1.0);
+    let steady_drift = machine_speedup.map(|m| (1.0 + drift) / (1.0 + m) - 1.0);
+    let judged_drift = steady_drift.unwrap_or(drift);
     let shm = (samples.first().map_or(0, |s| s.shm_bytes), samples.last().map_or(0, |s| s.shm_bytes));
     let p99 = (median(first.iter().map(|s| s.step_p99_us)), median(last.iter().map(|s| s.step_p99_us)));
     let text = std::fs::read_to_string(run_dir.join("eval.csv")).context("reading eval.csv")?;
@@ -258,7 +282,7 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
     let non_finite =
         text.split([',', '\n']).filter(|f| matches!(f.to_ascii_lowercase().as_str(), "nan" | "inf" | "-inf")).count();
     let pass = rss_growth.iter().all(|(_, g)| *g < MAX_RSS_GROWTH)
-        && drift.abs() < MAX_DRIFT
+        && judged_drift.abs() < MAX_DRIFT
         && shm.1 <= shm.0
         && lost_or_repeated == 0
         && non_finite == 0
@@ -270,6 +294,9 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
         rss_growth,
         steps_per_s_first_last: rate,
         steps_per_s_drift: drift,
+        gauge_cpu_us_first_last: gauge,
+        machine_speedup,
+        steady_drift,
         shm_bytes_first_last: shm,
         step_p99_us_first_last: p99,
         evals_expected: expected.len(),
@@ -294,13 +321,34 @@ impl std::fmt::Display for Verdict {
             )?;
         }
         let (a, b) = self.steps_per_s_first_last;
-        writeln!(
-            f,
-            "  steps/s first/last tenth {a:.0} / {b:.0}: drift {:+.2} %  (target |drift| < {:.0} %) {}",
-            100.0 * self.steps_per_s_drift,
-            100.0 * MAX_DRIFT,
-            ok(self.steps_per_s_drift.abs() < MAX_DRIFT)
-        )?;
+        let target = format!("(target |drift| < {:.0} %)", 100.0 * MAX_DRIFT);
+        match (self.machine_speedup, self.steady_drift) {
+            (Some(m), Some(d)) => {
+                let (g0, g1) = self.gauge_cpu_us_first_last;
+                writeln!(
+                    f,
+                    "  steps/s first/last tenth {a:.0} / {b:.0}: drift {:+.2} %",
+                    100.0 * self.steps_per_s_drift
+                )?;
+                writeln!(
+                    f,
+                    "  machine gauge first/last tenth {g0:.0} / {g1:.0} µs per step: machine speed {:+.2} %",
+                    100.0 * m
+                )?;
+                writeln!(
+                    f,
+                    "  steps/s drift on a steady machine {:+.2} %  {target} {}",
+                    100.0 * d,
+                    ok(d.abs() < MAX_DRIFT)
+                )?;
+            }
+            _ => writeln!(
+                f,
+                "  steps/s first/last tenth {a:.0} / {b:.0}: drift {:+.2} %  {target} {} (no machine gauge)",
+                100.0 * self.steps_per_s_drift,
+                ok(self.steps_per_s_drift.abs() < MAX_DRIFT)
+            )?,
+        }
         let (p, q) = self.step_p99_us_first_last;
         writeln!(f, "  step p99 first/last tenth {p:.0} / {q:.0} µs")?;
         let (s0, s1) = self.shm_bytes_first_last;
@@ -342,6 +390,13 @@ where
     let blue = RGBColor(31, 119, 180);
     let orange = RGBColor(255, 127, 14);
     let green = RGBColor(44, 160, 44);
+    // steps/s scaled by the gauge's time relative to the first tenth's: what a steady machine would do.
+    let gauge_ref = median(tenths(samples).0.iter().map(|s| s.gauge_cpu_us));
+    let mut rates: Series = vec![("steps/s", blue, Box::new(|s: &Sample| s.steps_per_s))];
+    if gauge_ref > 0.0 {
+        let steady = move |s: &Sample| s.steps_per_s * s.gauge_cpu_us / gauge_ref;
+        rates.push(("on a steady machine (× gauge / first tenth's)", orange, Box::new(steady)));
+    }
     let panels: [(&str, Series); 4] = [
         (
             "resident memory (MiB)",
@@ -351,7 +406,7 @@ where
                 ("eval-proc", green, Box::new(|s: &Sample| s.eval_rss_mib)),
             ],
         ),
-        ("stream steps/s", vec![("steps/s", blue, Box::new(|s: &Sample| s.steps_per_s))]),
+        ("stream steps/s", rates),
         (
             "step handling time (µs)",
             vec![
@@ -475,8 +530,10 @@ pub fn run(config: &Path, opts: &SoakOptions) -> anyhow::Result<(Verdict, PathBu
         progress: opts.progress,
         last_line: now,
         error: None,
+        gauge: Gauge::new(&run.cfg)?,
     };
     let sopts = Options { spin: false, progress: opts.progress, bin_dir: None, resume: false };
+    sampler.gauge.probe().context("probing the machine gauge")?; // first probe warms its caches
     let summary = supervisor::run_observed(&run, &sopts, &mut sampler)?;
     if let Some(e) = sampler.error.take() {
         return Err(e.context(format!("writing {}", csv_path.display())));
@@ -524,7 +581,26 @@ mod tests {
         let steady: Vec<Sample> = (0..20).map(|i| sample(i as f64, 100.0, 1000.0)).collect();
         let v = verdict(&steady, &dir, &[0, 10, 20], 20.0).unwrap();
         assert!(v.pass, "{v}");
-        plot(&steady, &dir.join("soak.png")).unwrap();
+        // Without a gauge the raw drift is judged; with one, a slower machine is not the run's drift...
+        assert!(v.steady_drift.is_none());
+        let slow_machine: Vec<Sample> = (0..20)
+            .map(|i| {
+                let slow = i >= 18;
+                let mut s = sample(i as f64, 100.0, if slow { 850.0 } else { 1000.0 });
+                s.gauge_cpu_us = if slow { 400.0 / 0.85 } else { 400.0 };
+                s
+            })
+            .collect();
+        let v = verdict(&slow_machine, &dir, &[0, 10, 20], 20.0).unwrap();
+        assert!((v.machine_speedup.unwrap() + 0.15).abs() < 1e-9, "{v}");
+        assert!(v.steady_drift.unwrap().abs() < 1e-9, "{v}");
+        assert!(v.pass, "{v}");
+        // ...but a run that slows down on a steady machine is.
+        let slow_run: Vec<Sample> = slow_machine.iter().map(|s| Sample { gauge_cpu_us: 400.0, ..s.clone() }).collect();
+        let v = verdict(&slow_run, &dir, &[0, 10, 20], 20.0).unwrap();
+        assert!((v.steady_drift.unwrap() + 0.15).abs() < 1e-9, "{v}");
+        assert!(!v.pass, "{v}");
+        plot(&slow_machine, &dir.join("soak.png")).unwrap();
         assert!(std::fs::metadata(dir.join("soak.png")).unwrap().len() > 10_000);
         std::fs::remove_dir_all(&dir).unwrap();
     }
