@@ -1,12 +1,13 @@
-//! `streamrl report`: the paper's Table 1 (max / mean success over M1), Table 2 (MASD over M1) and
-//! learning curves in the style of its Fig. 3, from a sweep's run directories.
+//! `streamrl report`: the paper's Table 1 (quadruped) or Table 3 (manipulation) of max / mean success
+//! over M1, Table 2 (MASD over M1) and learning curves in the style of its Fig. 3, from a sweep's run
+//! directories.
 //!
 //! Runs are found as `<dir>/<experiment>/<seed>/` with a resolved `config.toml`, a `run.json` and an
 //! `eval.csv`; only runs whose `run.json` says `complete` and whose `eval.csv` has every evaluation the
 //! config schedules count (the others are listed in the tables' notes). A run's row is its method (the
 //! paper's names and order, [`ROWS`]) or, for evaluate-only runs ([`crate::evaluate`]), "Pretrained
-//! Policy" / "Pretrained Policy (with LN)"; its column is its
-//! scenario, recovered from the resolved perturbations ([`metrics::scenario_name`]). Per run the
+//! Policy" / "Pretrained Policy (with LN)"; its column ([`Column`]) is its task and its scenario,
+//! recovered from the resolved perturbations ([`metrics::scenario_name`]). Per run the
 //! metrics are taken over M1 ([`metrics::adaptation_window`]); per cell they are averaged over seeds
 //! (mean ± population std).
 //!
@@ -47,6 +48,54 @@ pub const SCENARIOS: [(&str, &str); 5] = [
     ("impaired-joints", "Impaired Joints"),
     ("none", "No Change"),
 ];
+
+/// The tasks in the paper's order (Table 1 is the quadruped's, Table 3 the manipulation tasks') and the
+/// name their columns carry; the quadruped's columns are named by scenario alone, as in Table 1.
+const TASKS: [(&str, &str); 3] =
+    [("quadruped-reach", ""), ("push-cube", "Push Cube"), ("transport-box", "Transport Box")];
+
+/// A table column and a plot panel: one scenario of one task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Column {
+    /// Task config name, e.g. `push-cube`.
+    pub task: &'static str,
+    /// Scenario preset name (`custom` if none matches).
+    pub scenario: &'static str,
+}
+
+impl Column {
+    /// The column of a run.
+    pub fn of(cfg: &RunConfig) -> Self {
+        Self { task: cfg.task.name.name(), scenario: metrics::scenario_name(cfg) }
+    }
+
+    fn is_quadruped(&self) -> bool {
+        self.task == TASKS[0].0
+    }
+
+    /// Sort key: the paper's task order, then its scenario order.
+    fn rank(&self) -> (usize, usize, &'static str, &'static str) {
+        let task = TASKS.iter().position(|(t, _)| *t == self.task).unwrap_or(TASKS.len());
+        (task, scenario_label(self.scenario).0, self.task, self.scenario)
+    }
+
+    /// "Broken Leg" for the quadruped (Table 1), "Push Cube (Goal Shift)" for the others (Table 3).
+    pub fn label(&self) -> String {
+        let scenario = scenario_label(self.scenario).1;
+        match TASKS.iter().find(|(t, _)| *t == self.task) {
+            Some((_, "")) => scenario,
+            Some((_, task)) => format!("{task} ({scenario})"),
+            None => format!("{} ({scenario})", self.task),
+        }
+    }
+
+    /// CSV column prefix: `broken_leg` for the quadruped, `push_cube_goal_shift` for the others.
+    fn csv_key(&self) -> String {
+        let key =
+            if self.is_quadruped() { self.scenario.to_string() } else { format!("{}-{}", self.task, self.scenario) };
+        key.replace('-', "_")
+    }
+}
 
 /// A table row: its position and its label.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
@@ -95,8 +144,8 @@ pub struct RunRecord {
     pub cfg: RunConfig,
     /// Table row.
     pub row: RowKey,
-    /// Scenario preset name (`custom` if none matches).
-    pub scenario: &'static str,
+    /// Its column: task and scenario.
+    pub column: Column,
     /// The scenario's first perturbed transition.
     pub start: Option<u64>,
     /// Every evaluation.
@@ -156,7 +205,7 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
     Ok(Some(RunRecord {
         dir: dir.to_path_buf(),
         row: row_key(&cfg, evaluate_only),
-        scenario: metrics::scenario_name(&cfg),
+        column: Column::of(&cfg),
         start,
         cfg,
         evals,
@@ -165,16 +214,16 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
 }
 
 /// The row of each run, with the experiment name added to the label where two experiments share a
-/// (row, scenario) cell, so that they are never averaged as if they were seeds (tables and curves alike).
+/// (row, column) cell, so that they are never averaged as if they were seeds (tables and curves alike).
 fn distinct_rows(runs: &[RunRecord]) -> Vec<RowKey> {
-    let mut experiments: BTreeMap<(&RowKey, &str), BTreeSet<&str>> = BTreeMap::new();
+    let mut experiments: BTreeMap<(&RowKey, Column), BTreeSet<&str>> = BTreeMap::new();
     for r in runs {
-        experiments.entry((&r.row, r.scenario)).or_default().insert(&r.cfg.experiment);
+        experiments.entry((&r.row, r.column)).or_default().insert(&r.cfg.experiment);
     }
     runs.iter()
         .map(|r| {
             let mut row = r.row.clone();
-            if experiments[&(&r.row, r.scenario)].len() > 1 {
+            if experiments[&(&r.row, r.column)].len() > 1 {
                 row.label = format!("{} [{}]", row.label, r.cfg.experiment);
             }
             row
@@ -182,7 +231,7 @@ fn distinct_rows(runs: &[RunRecord]) -> Vec<RowKey> {
         .collect()
 }
 
-/// One cell of the tables: a (row, scenario) over seeds.
+/// One cell of the tables: a (row, column) over seeds.
 #[derive(Debug, Clone)]
 pub struct Cell {
     /// Max success over M1, mean ± std over seeds.
@@ -200,24 +249,24 @@ pub struct Cell {
 pub struct Tables {
     /// Rows in the paper's order.
     pub rows: Vec<RowKey>,
-    /// Scenario preset names in the paper's column order.
-    pub scenarios: Vec<&'static str>,
+    /// Columns in the paper's order.
+    pub columns: Vec<Column>,
     /// Cells that have runs.
-    pub cells: BTreeMap<(RowKey, &'static str), Cell>,
+    pub cells: BTreeMap<(RowKey, Column), Cell>,
     /// Runs with an empty M1 window (named in the notes).
     pub empty_windows: Vec<String>,
 }
 
 impl Tables {
-    /// Group runs into cells. Two experiments landing in one cell (same method and scenario, e.g. two
+    /// Group runs into cells. Two experiments landing in one cell (same method, task and scenario, e.g. two
     /// learning rates) would be averaged as if they were seeds, so such rows get the experiment name
     /// added to their label instead.
     pub fn new(runs: &[RunRecord]) -> Self {
-        let mut values: BTreeMap<(RowKey, &'static str), Vec<(u64, RunMetrics)>> = BTreeMap::new();
+        let mut values: BTreeMap<(RowKey, Column), Vec<(u64, RunMetrics)>> = BTreeMap::new();
         let mut empty_windows = Vec::new();
         for (r, row) in runs.iter().zip(distinct_rows(runs)) {
             match r.metrics {
-                Some(m) => values.entry((row, r.scenario)).or_default().push((r.cfg.seed, m)),
+                Some(m) => values.entry((row, r.column)).or_default().push((r.cfg.seed, m)),
                 None => empty_windows.push(r.dir.display().to_string()),
             }
         }
@@ -236,14 +285,22 @@ impl Tables {
             );
         }
         let rows: BTreeSet<RowKey> = cells.keys().map(|(r, _)| r.clone()).collect();
-        let mut scenarios: Vec<&'static str> =
-            cells.keys().map(|(_, s)| *s).collect::<BTreeSet<_>>().into_iter().collect();
-        scenarios.sort_by_key(|s| scenario_label(s));
-        Self { rows: rows.into_iter().collect(), scenarios, cells, empty_windows }
+        let mut columns: Vec<Column> = cells.keys().map(|(_, c)| *c).collect::<BTreeSet<_>>().into_iter().collect();
+        columns.sort_by_key(Column::rank);
+        Self { rows: rows.into_iter().collect(), columns, cells, empty_windows }
     }
 
-    fn cell(&self, row: &RowKey, scenario: &'static str) -> Option<&Cell> {
-        self.cells.get(&(row.clone(), scenario))
+    fn cell(&self, row: &RowKey, column: Column) -> Option<&Cell> {
+        self.cells.get(&(row.clone(), column))
+    }
+
+    /// Which of the paper's tables these columns are: 1 (quadruped), 3 (manipulation) or both.
+    fn paper_tables(&self) -> (&'static str, &'static str) {
+        match (self.columns.iter().all(Column::is_quadruped), self.columns.iter().any(Column::is_quadruped)) {
+            (true, _) => ("Table 1", "quadruped"),
+            (false, false) => ("Table 3", "manipulation"),
+            (false, true) => ("Tables 1 and 3", "quadruped and manipulation"),
+        }
     }
 
     /// The most common number of seeds per cell (cells with another count are marked).
@@ -255,11 +312,11 @@ impl Tables {
         counts.into_iter().max_by_key(|&(n, k)| (k, n)).map_or(0, |(n, _)| n)
     }
 
-    fn best(&self, scenario: &'static str, f: &dyn Fn(&Cell) -> f64) -> Option<f64> {
+    fn best(&self, column: Column, f: &dyn Fn(&Cell) -> f64) -> Option<f64> {
         self.rows
             .iter()
             .filter(|r| !r.evaluate_only)
-            .filter_map(|r| self.cell(r, scenario).map(f))
+            .filter_map(|r| self.cell(r, column).map(f))
             .fold(None, |b: Option<f64>, x| Some(b.map_or(x, |b| b.max(x))))
     }
 }
@@ -270,10 +327,6 @@ fn pm(m: &MeanStd) -> String {
 
 fn seeds_note(c: &Cell, usual: usize) -> String {
     if c.seeds.len() == usual { String::new() } else { format!(" (n={})", c.seeds.len()) }
-}
-
-fn csv_key(scenario: &str) -> String {
-    scenario.replace('-', "_")
 }
 
 /// What the tables' notes say about the M1 window.
@@ -308,22 +361,23 @@ fn notes(t: &Tables, left_out: &[String], window: Window) -> String {
     s
 }
 
-/// Table 1 as Markdown: per scenario Max and Mean, best learning method in bold.
+/// Table 1 (quadruped) or Table 3 (manipulation) as Markdown: per column Max and Mean, best learning
+/// method in bold.
 pub fn table1_markdown(t: &Tables, left_out: &[String], window: Window) -> String {
     let usual = t.usual_seeds();
-    let mut s = String::from(
-        "# Table 1. Average success rates ± std across seeds on quadruped adaptation scenarios\n\n| Method |",
-    );
-    for sc in &t.scenarios {
-        let l = scenario_label(sc).1;
+    let (table, tasks) = t.paper_tables();
+    let mut s =
+        format!("# {table}. Average success rates ± std across seeds on {tasks} adaptation scenarios\n\n| Method |");
+    for col in &t.columns {
+        let l = col.label();
         let _ = write!(s, " {l} Max | {l} Mean |");
     }
     s.push_str("\n|---|");
-    s.push_str(&"---|---|".repeat(t.scenarios.len()));
+    s.push_str(&"---|---|".repeat(t.columns.len()));
     s.push('\n');
     for row in &t.rows {
         let _ = write!(s, "| {} |", row.label);
-        for sc in &t.scenarios {
+        for &sc in &t.columns {
             let Some(c) = t.cell(row, sc) else {
                 s.push_str(" | |");
                 continue;
@@ -348,22 +402,24 @@ pub fn table1_markdown(t: &Tables, left_out: &[String], window: Window) -> Strin
     s + &notes(t, left_out, window)
 }
 
-/// Table 2 as Markdown: MASD per scenario for the learning methods.
+/// Table 2 as Markdown: MASD per column for the learning methods (the paper reports MASD for the
+/// quadruped only; manipulation columns get the same metric).
 pub fn table2_markdown(t: &Tables, left_out: &[String], window: Window) -> String {
     let usual = t.usual_seeds();
-    let mut s = String::from(
-        "# Table 2. Average MASD ± std across seeds during the quadruped adaptation phase (lower is more stable)\n\n\
-         | Method |",
+    let tasks = t.paper_tables().1;
+    let mut s = format!(
+        "# Table 2. Average MASD ± std across seeds during the {tasks} adaptation phase (lower is more stable)\n\n\
+         | Method |"
     );
-    for sc in &t.scenarios {
-        let _ = write!(s, " {} |", scenario_label(sc).1);
+    for col in &t.columns {
+        let _ = write!(s, " {} |", col.label());
     }
     s.push_str("\n|---|");
-    s.push_str(&"---|".repeat(t.scenarios.len()));
+    s.push_str(&"---|".repeat(t.columns.len()));
     s.push('\n');
     for row in t.rows.iter().filter(|r| !r.evaluate_only) {
         let _ = write!(s, "| {} |", row.label);
-        for sc in &t.scenarios {
+        for &sc in &t.columns {
             match t.cell(row, sc).and_then(|c| c.masd.map(|m| (c, m))) {
                 Some((c, m)) => {
                     let _ = write!(s, " {}{} |", pm(&m), seeds_note(c, usual));
@@ -394,14 +450,14 @@ fn num(x: f64) -> String {
 pub fn table1_csv(t: &Tables) -> anyhow::Result<String> {
     let mut w = csv_writer();
     let mut header = vec!["method".to_string()];
-    for sc in &t.scenarios {
-        let k = csv_key(sc);
+    for col in &t.columns {
+        let k = col.csv_key();
         header.extend(["max", "max_std", "mean", "mean_std", "seeds"].map(|c| format!("{k}_{c}")));
     }
     w.write_record(&header)?;
     for row in &t.rows {
         let mut rec = vec![row.label.clone()];
-        for sc in &t.scenarios {
+        for &sc in &t.columns {
             match t.cell(row, sc) {
                 Some(c) if row.evaluate_only => {
                     rec.extend([num(c.max.mean), num(c.max.std), String::new(), String::new()]);
@@ -423,14 +479,14 @@ pub fn table1_csv(t: &Tables) -> anyhow::Result<String> {
 pub fn table2_csv(t: &Tables) -> anyhow::Result<String> {
     let mut w = csv_writer();
     let mut header = vec!["method".to_string()];
-    for sc in &t.scenarios {
-        let k = csv_key(sc);
+    for col in &t.columns {
+        let k = col.csv_key();
         header.extend(["masd", "masd_std", "seeds"].map(|c| format!("{k}_{c}")));
     }
     w.write_record(&header)?;
     for row in t.rows.iter().filter(|r| !r.evaluate_only) {
         let mut rec = vec![row.label.clone()];
-        for sc in &t.scenarios {
+        for &sc in &t.columns {
             match t.cell(row, sc).and_then(|c| c.masd) {
                 Some(m) => rec.extend([num(m.mean), num(m.std), m.n.to_string()]),
                 None => rec.extend(std::iter::repeat_n(String::new(), 3)),
@@ -450,28 +506,28 @@ pub struct Curve {
     pub points: Vec<(u64, f64, f64, usize)>,
 }
 
-/// One panel: a scenario's curves and where its change happens.
+/// One panel: a column's curves and where its change happens.
 #[derive(Debug, Clone)]
 pub struct Panel {
-    /// Scenario preset name.
-    pub scenario: &'static str,
+    /// Task and scenario.
+    pub column: Column,
     /// The warm-start/adaptation boundary (the most common scenario start of its runs).
     pub boundary: Option<u64>,
     /// One curve per method, in table order.
     pub curves: Vec<Curve>,
 }
 
-/// The curves of the learning runs, one panel per scenario. Runs whose scenario starts elsewhere than
+/// The curves of the learning runs, one panel per column. Runs whose scenario starts elsewhere than
 /// the panel's boundary (batch PPO without warm start starts its change at step 0) are shifted so that
 /// their change lines up with the boundary. Two experiments of one method in one scenario are two curves,
 /// labelled as in the tables.
 pub fn panels(runs: &[RunRecord]) -> Vec<Panel> {
-    let mut by_scenario: BTreeMap<(usize, String), Vec<(&RunRecord, RowKey)>> = BTreeMap::new();
+    let mut by_column: BTreeMap<_, Vec<(&RunRecord, RowKey)>> = BTreeMap::new();
     for (r, row) in runs.iter().zip(distinct_rows(runs)).filter(|(r, _)| !r.row.evaluate_only) {
-        by_scenario.entry(scenario_label(r.scenario)).or_default().push((r, row));
+        by_column.entry(r.column.rank()).or_default().push((r, row));
     }
     let mut out = Vec::new();
-    for (_, rs) in by_scenario {
+    for (_, rs) in by_column {
         let mut starts: BTreeMap<u64, usize> = BTreeMap::new();
         for (r, _) in &rs {
             if let Some(s) = r.start {
@@ -504,7 +560,7 @@ pub fn panels(runs: &[RunRecord]) -> Vec<Panel> {
                     .collect(),
             })
             .collect();
-        out.push(Panel { scenario: rs[0].0.scenario, boundary, curves });
+        out.push(Panel { column: rs[0].0.column, boundary, curves });
     }
     out
 }
@@ -634,8 +690,8 @@ where
         let x_max =
             panel.curves.iter().flat_map(|c| c.points.last().map(|p| p.0)).max().unwrap_or(1).max(1) as f64 / 1e6;
         let caption = match panel.boundary {
-            Some(b) => format!("{} (change at step {})", scenario_label(panel.scenario).1, human_steps(b)),
-            None => scenario_label(panel.scenario).1,
+            Some(b) => format!("{} (change at step {})", panel.column.label(), human_steps(b)),
+            None => panel.column.label(),
         };
         let mut chart = ChartBuilder::on(&area)
             .caption(caption, (FONT, 25))
@@ -740,8 +796,9 @@ pub struct ReportSummary {
     pub files: Vec<PathBuf>,
 }
 
-/// Read the runs under `dir` and write `table1.md`, `table1.csv`, `table2.md`, `table2.csv`,
-/// `curves.png` and `curves.svg` into `out` (default `dir`).
+/// Read the runs under `dir` and write `table1.md`, `table1.csv` (`table3.*` when every run is a
+/// manipulation task, as in the paper), `table2.md`, `table2.csv`, `curves.png` and `curves.svg` into
+/// `out` (default `dir`).
 pub fn write(dir: &Path, out: Option<&Path>, window: Window) -> anyhow::Result<ReportSummary> {
     let (runs, left_out) = collect(dir, window)?;
     if runs.is_empty() {
@@ -757,8 +814,10 @@ pub fn write(dir: &Path, out: Option<&Path>, window: Window) -> anyhow::Result<R
         files.push(p);
         Ok(())
     };
-    put("table1.md", table1_markdown(&tables, &left_out, window))?;
-    put("table1.csv", table1_csv(&tables)?)?;
+    // The success table is the paper's Table 3 when every column is a manipulation task.
+    let success = if tables.paper_tables().0 == "Table 3" { "table3" } else { "table1" };
+    put(&format!("{success}.md"), table1_markdown(&tables, &left_out, window))?;
+    put(&format!("{success}.csv"), table1_csv(&tables)?)?;
     put("table2.md", table2_markdown(&tables, &left_out, window))?;
     put("table2.csv", table2_csv(&tables)?)?;
     let panels = panels(&runs);
@@ -775,16 +834,25 @@ mod tests {
     use super::*;
 
     fn cfg(method: &str, preset: &str, pretrained: bool, seed: u64) -> RunConfig {
+        task_cfg("quadruped-reach", method, preset, pretrained, seed)
+    }
+
+    fn task_cfg(task: &str, method: &str, preset: &str, pretrained: bool, seed: u64) -> RunConfig {
         let ck = if pretrained { "pretrained = \"ck.safetensors\"\n" } else { "" };
         let text = format!(
-            "experiment = \"{preset}-{method}\"\nseed = {seed}\nsteps = 40\n[task]\nname = \"quadruped-reach\"\n\
+            "experiment = \"{task}-{preset}-{method}\"\nseed = {seed}\nsteps = 40\n[task]\nname = \"{task}\"\n\
              [scenario]\npreset = \"{preset}\"\nstart = 20\n[learner]\nmethod = \"{method}\"\n{ck}[eval]\nevery = 10\n"
         );
         RunConfig::from_toml(&text, Path::new("t.toml")).unwrap()
     }
 
     fn record(method: &str, preset: &str, seed: u64, xs: &[f64], evaluate_only: bool) -> RunRecord {
-        let c = cfg(method, preset, evaluate_only, seed);
+        record_of(cfg(method, preset, evaluate_only, seed), xs, evaluate_only)
+    }
+
+    fn record_of(c: RunConfig, xs: &[f64], evaluate_only: bool) -> RunRecord {
+        let method = c.learner.method.name();
+        let seed = c.seed;
         let evals: Vec<EvalRow> = xs
             .iter()
             .enumerate()
@@ -803,7 +871,7 @@ mod tests {
         RunRecord {
             dir: PathBuf::from(format!("r/{method}/{seed}")),
             row: row_key(&c, evaluate_only),
-            scenario: metrics::scenario_name(&c),
+            column: Column::of(&c),
             start,
             cfg: c,
             evals,
@@ -825,14 +893,16 @@ mod tests {
         let t = Tables::new(&runs);
         let labels: Vec<&str> = t.rows.iter().map(|r| r.label.as_str()).collect();
         assert_eq!(labels, ["Adam", "AdaptiveObGD + LN", "Pretrained Policy", "Pretrained Policy (with LN)"]);
-        assert_eq!(t.scenarios, ["broken-leg", "goal-shift", "slippery-floor"]);
-        let ln = t.cell(&t.rows[1], "broken-leg").unwrap();
+        let quad = |scenario| Column { task: "quadruped-reach", scenario };
+        assert_eq!(t.columns, ["broken-leg", "goal-shift", "slippery-floor"].map(quad));
+        let ln = t.cell(&t.rows[1], quad("broken-leg")).unwrap();
         // M1 = steps 30, 40 (world step ≥ 20): seed 0 → max 0.6, mean 0.4; seed 1 → max 0.4, mean 0.3.
         assert!((ln.max.mean - 0.5).abs() < 1e-12 && (ln.max.std - 0.1).abs() < 1e-12, "{ln:?}");
         assert!((ln.mean.mean - 0.35).abs() < 1e-12 && (ln.mean.std - 0.05).abs() < 1e-12, "{ln:?}");
         assert!((ln.masd.unwrap().mean - 0.3).abs() < 1e-12, "{ln:?}");
 
         let md = table1_markdown(&t, &["x/9: not complete".into()], Window::AfterStart);
+        assert!(md.starts_with("# Table 1. Average success rates ± std across seeds on quadruped"), "{md}");
         assert!(md.contains("| Method | Broken Leg Max | Broken Leg Mean | Goal Shift Max |"), "{md}");
         // One seed is the usual count here, so the two-seed cell is marked.
         assert!(md.contains("| AdaptiveObGD + LN | **0.500** ± 0.100 (n=2) | **0.350** ± 0.050 |"), "{md}");
@@ -853,6 +923,36 @@ mod tests {
         assert!(lines[3].starts_with("Pretrained Policy,,,,,,,,,,,0.5,0,,,1"), "{}", lines[3]);
         let csv2 = table2_csv(&t).unwrap();
         assert_eq!(csv2.lines().count(), 3, "{csv2}");
+    }
+
+    #[test]
+    fn manipulation_columns_follow_table_3_and_keep_tasks_apart() {
+        let runs = vec![
+            record_of(
+                task_cfg("transport-box", "obgd", "impaired-joints", false, 0),
+                &[0.0, 0.0, 0.0, 0.2, 0.1],
+                false,
+            ),
+            record_of(task_cfg("push-cube", "obgd", "goal-shift", false, 0), &[0.0, 0.0, 0.0, 0.4, 0.6], false),
+            record_of(task_cfg("push-cube", "adaptive-obgd+ln", "goal-shift", true, 0), &[0.1], true),
+        ];
+        let t = Tables::new(&runs);
+        let labels: Vec<String> = t.columns.iter().map(Column::label).collect();
+        assert_eq!(labels, ["Push Cube (Goal Shift)", "Transport Box (Impaired Joints)"]);
+        let md = table1_markdown(&t, &[], Window::AfterStart);
+        assert!(md.starts_with("# Table 3. Average success rates ± std across seeds on manipulation"), "{md}");
+        assert!(md.contains("| Method | Push Cube (Goal Shift) Max | Push Cube (Goal Shift) Mean |"), "{md}");
+        assert!(md.contains("| ObGD | **0.600** ± 0.000 | **0.500** ± 0.000 | **0.200** ± 0.000 |"), "{md}");
+        assert!(md.contains("| Pretrained Policy (with LN) | 0.100 ± 0.000 | – | | |"), "{md}");
+        assert!(table1_csv(&t).unwrap().starts_with("method,push_cube_goal_shift_max,"));
+        // A goal shift of the quadruped is another column than the push-cube's.
+        let mut mixed = runs.clone();
+        mixed.push(record("obgd", "goal-shift", 0, &[0.0, 0.0, 0.0, 0.1, 0.1], false));
+        let t = Tables::new(&mixed);
+        let labels: Vec<String> = t.columns.iter().map(Column::label).collect();
+        assert_eq!(labels, ["Goal Shift", "Push Cube (Goal Shift)", "Transport Box (Impaired Joints)"]);
+        assert!(table1_markdown(&t, &[], Window::AfterStart).starts_with("# Tables 1 and 3."));
+        assert_eq!(panels(&mixed).len(), 3);
     }
 
     #[test]
