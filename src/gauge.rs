@@ -26,7 +26,7 @@ pub struct Gauge {
 }
 
 impl Gauge {
-    /// Lockstep steps per probe (≈ 30 ms of work for the quadruped, well under 1 % of a core when
+    /// Lockstep steps per probe (30–50 ms of work for the quadruped, about 1 % of a core when
     /// probed every 5 s).
     pub const STEPS: u32 = 64;
     /// Steps run once before the saved state, so probes run mid-episode with live traces and contacts.

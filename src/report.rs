@@ -294,12 +294,17 @@ impl Tables {
         self.cells.get(&(row.clone(), column))
     }
 
-    /// Which of the paper's tables these columns are: 1 (quadruped), 3 (manipulation) or both.
+    /// Every column is a manipulation task: the paper's Table 3 rather than Table 1.
+    fn manipulation_only(&self) -> bool {
+        !self.columns.iter().any(Column::is_quadruped)
+    }
+
+    /// Which of the paper's tables these columns are, and of which tasks.
     fn paper_tables(&self) -> (&'static str, &'static str) {
-        match (self.columns.iter().all(Column::is_quadruped), self.columns.iter().any(Column::is_quadruped)) {
-            (true, _) => ("Table 1", "quadruped"),
-            (false, false) => ("Table 3", "manipulation"),
-            (false, true) => ("Tables 1 and 3", "quadruped and manipulation"),
+        match (self.manipulation_only(), self.columns.iter().all(Column::is_quadruped)) {
+            (true, _) => ("Table 3", "manipulation"),
+            (false, true) => ("Table 1", "quadruped"),
+            (false, false) => ("Tables 1 and 3", "quadruped and manipulation"),
         }
     }
 
@@ -377,20 +382,20 @@ pub fn table1_markdown(t: &Tables, left_out: &[String], window: Window) -> Strin
     s.push('\n');
     for row in &t.rows {
         let _ = write!(s, "| {} |", row.label);
-        for &sc in &t.columns {
-            let Some(c) = t.cell(row, sc) else {
+        for &col in &t.columns {
+            let Some(c) = t.cell(row, col) else {
                 s.push_str(" | |");
                 continue;
             };
             let bold = |x: f64, best: Option<f64>| !row.evaluate_only && best == Some(x);
-            let max = if bold(c.max.mean, t.best(sc, &|c| c.max.mean)) {
+            let max = if bold(c.max.mean, t.best(col, &|c| c.max.mean)) {
                 format!("**{:.3}** ± {:.3}", c.max.mean, c.max.std)
             } else {
                 pm(&c.max)
             };
             let mean = if row.evaluate_only {
                 "–".to_string()
-            } else if bold(c.mean.mean, t.best(sc, &|c| c.mean.mean)) {
+            } else if bold(c.mean.mean, t.best(col, &|c| c.mean.mean)) {
                 format!("**{:.3}** ± {:.3}", c.mean.mean, c.mean.std)
             } else {
                 pm(&c.mean)
@@ -419,8 +424,8 @@ pub fn table2_markdown(t: &Tables, left_out: &[String], window: Window) -> Strin
     s.push('\n');
     for row in t.rows.iter().filter(|r| !r.evaluate_only) {
         let _ = write!(s, "| {} |", row.label);
-        for &sc in &t.columns {
-            match t.cell(row, sc).and_then(|c| c.masd.map(|m| (c, m))) {
+        for &col in &t.columns {
+            match t.cell(row, col).and_then(|c| c.masd.map(|m| (c, m))) {
                 Some((c, m)) => {
                     let _ = write!(s, " {}{} |", pm(&m), seeds_note(c, usual));
                 }
@@ -457,8 +462,8 @@ pub fn table1_csv(t: &Tables) -> anyhow::Result<String> {
     w.write_record(&header)?;
     for row in &t.rows {
         let mut rec = vec![row.label.clone()];
-        for &sc in &t.columns {
-            match t.cell(row, sc) {
+        for &col in &t.columns {
+            match t.cell(row, col) {
                 Some(c) if row.evaluate_only => {
                     rec.extend([num(c.max.mean), num(c.max.std), String::new(), String::new()]);
                     rec.push(c.seeds.len().to_string());
@@ -486,8 +491,8 @@ pub fn table2_csv(t: &Tables) -> anyhow::Result<String> {
     w.write_record(&header)?;
     for row in t.rows.iter().filter(|r| !r.evaluate_only) {
         let mut rec = vec![row.label.clone()];
-        for &sc in &t.columns {
-            match t.cell(row, sc).and_then(|c| c.masd) {
+        for &col in &t.columns {
+            match t.cell(row, col).and_then(|c| c.masd) {
                 Some(m) => rec.extend([num(m.mean), num(m.std), m.n.to_string()]),
                 None => rec.extend(std::iter::repeat_n(String::new(), 3)),
             }
@@ -815,7 +820,7 @@ pub fn write(dir: &Path, out: Option<&Path>, window: Window) -> anyhow::Result<R
         Ok(())
     };
     // The success table is the paper's Table 3 when every column is a manipulation task.
-    let success = if tables.paper_tables().0 == "Table 3" { "table3" } else { "table1" };
+    let success = if tables.manipulation_only() { "table3" } else { "table1" };
     put(&format!("{success}.md"), table1_markdown(&tables, &left_out, window))?;
     put(&format!("{success}.csv"), table1_csv(&tables)?)?;
     put("table2.md", table2_markdown(&tables, &left_out, window))?;
