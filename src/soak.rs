@@ -271,7 +271,6 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
     let gauge = (median(first.iter().map(|s| s.gauge_cpu_us)), median(last.iter().map(|s| s.gauge_cpu_us)));
     let machine_speedup = (gauge.0 > 0.0 && gauge.1 > 0.0).then(|| gauge.0 / gauge.1 - 1.0);
     let steady_drift = machine_speedup.map(|m| (1.0 + drift) / (1.0 + m) - 1.0);
-    let judged_drift = steady_drift.unwrap_or(drift);
     let shm = (samples.first().map_or(0, |s| s.shm_bytes), samples.last().map_or(0, |s| s.shm_bytes));
     let p99 = (median(first.iter().map(|s| s.step_p99_us)), median(last.iter().map(|s| s.step_p99_us)));
     let text = std::fs::read_to_string(run_dir.join("eval.csv")).context("reading eval.csv")?;
@@ -281,13 +280,7 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
         + steps.iter().filter(|s| !expected.contains(s)).count();
     let non_finite =
         text.split([',', '\n']).filter(|f| matches!(f.to_ascii_lowercase().as_str(), "nan" | "inf" | "-inf")).count();
-    let pass = rss_growth.iter().all(|(_, g)| *g < MAX_RSS_GROWTH)
-        && judged_drift.abs() < MAX_DRIFT
-        && shm.1 <= shm.0
-        && lost_or_repeated == 0
-        && non_finite == 0
-        && !samples.is_empty();
-    Ok(Verdict {
+    let mut v = Verdict {
         steps: samples.last().map_or(0, |s| s.step),
         wall_seconds,
         samples: samples.len(),
@@ -303,8 +296,34 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
         evals_written: steps.len(),
         evals_lost_or_repeated: lost_or_repeated,
         non_finite_results: non_finite,
-        pass,
-    })
+        pass: false,
+    };
+    v.pass =
+        v.rss_growth.iter().all(|(_, g)| rss_ok(*g)) && v.drift_ok() && v.shm_ok() && v.evals_ok() && v.samples > 0;
+    Ok(v)
+}
+
+fn rss_ok(growth: f64) -> bool {
+    growth < MAX_RSS_GROWTH
+}
+
+impl Verdict {
+    /// The drift the target judges: on a steady machine when the gauge was measured, else the raw one.
+    pub fn judged_drift(&self) -> f64 {
+        self.steady_drift.unwrap_or(self.steps_per_s_drift)
+    }
+
+    fn drift_ok(&self) -> bool {
+        self.judged_drift().abs() < MAX_DRIFT
+    }
+
+    fn shm_ok(&self) -> bool {
+        self.shm_bytes_first_last.1 <= self.shm_bytes_first_last.0
+    }
+
+    fn evals_ok(&self) -> bool {
+        self.evals_lost_or_repeated == 0 && self.non_finite_results == 0
+    }
 }
 
 impl std::fmt::Display for Verdict {
@@ -317,7 +336,7 @@ impl std::fmt::Display for Verdict {
                 "  RSS growth {p:<13} {:+6.2} %  (target < {:.0} %) {}",
                 100.0 * g,
                 100.0 * MAX_RSS_GROWTH,
-                ok(*g < MAX_RSS_GROWTH)
+                ok(rss_ok(*g))
             )?;
         }
         let (a, b) = self.steps_per_s_first_last;
@@ -339,20 +358,20 @@ impl std::fmt::Display for Verdict {
                     f,
                     "  steps/s drift on a steady machine {:+.2} %  {target} {}",
                     100.0 * d,
-                    ok(d.abs() < MAX_DRIFT)
+                    ok(self.drift_ok())
                 )?;
             }
             _ => writeln!(
                 f,
                 "  steps/s first/last tenth {a:.0} / {b:.0}: drift {:+.2} %  {target} {} (no machine gauge)",
                 100.0 * self.steps_per_s_drift,
-                ok(self.steps_per_s_drift.abs() < MAX_DRIFT)
+                ok(self.drift_ok())
             )?,
         }
         let (p, q) = self.step_p99_us_first_last;
         writeln!(f, "  step p99 first/last tenth {p:.0} / {q:.0} µs")?;
         let (s0, s1) = self.shm_bytes_first_last;
-        writeln!(f, "  shared memory {s0} -> {s1} bytes {}", ok(s1 <= s0))?;
+        writeln!(f, "  shared memory {s0} -> {s1} bytes {}", ok(self.shm_ok()))?;
         writeln!(
             f,
             "  evaluations {}/{} written, {} lost or repeated, {} non-finite values {}",
@@ -360,7 +379,7 @@ impl std::fmt::Display for Verdict {
             self.evals_expected,
             self.evals_lost_or_repeated,
             self.non_finite_results,
-            ok(self.evals_lost_or_repeated == 0 && self.non_finite_results == 0)
+            ok(self.evals_ok())
         )?;
         write!(f, "verdict: {}", if self.pass { "PASS" } else { "FAIL" })
     }
