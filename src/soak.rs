@@ -12,8 +12,8 @@
 //! Shared machines drift too: on these VMs the same work runs ±15 % faster or slower from one hour to
 //! the next. So each sample also probes a [`Gauge`] (a fixed slice of the run's own work, identical
 //! every time, on this process's CPU clock), and the throughput target is judged on a steady machine:
-//! the steps/s drift times the gauge's own change (the standards' "ratio against a baseline run in the
-//! same command"). The raw drift is printed next to it.
+//! each sample's steps/s times the gauge's time at that sample, compared between the tenths (the
+//! standards' "ratio against a baseline run in the same command"). The raw drift is printed next to it.
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -222,8 +222,9 @@ pub struct Verdict {
     pub gauge_cpu_us_first_last: (f64, f64),
     /// How much faster the machine ran the gauge in the last tenth than in the first (first ÷ last − 1).
     pub machine_speedup: Option<f64>,
-    /// The steps/s drift on a steady machine, `(1 + drift) / (1 + machine_speedup) − 1`: what the
-    /// target judges when the gauge was measured, else the raw drift does.
+    /// The steps/s drift on a steady machine: the mean over the last tenth of steps/s × gauge µs
+    /// (each sample corrected by the machine speed at that sample) over the first tenth's, minus 1.
+    /// What the target judges when the gauge was measured, else the raw drift does.
     pub steady_drift: Option<f64>,
     /// Shared-memory bytes at the first and the last sample.
     pub shm_bytes_first_last: (u64, u64),
@@ -270,7 +271,13 @@ pub fn verdict(samples: &[Sample], run_dir: &Path, expected: &[u64], wall_second
     let drift = rate.1 / rate.0.max(1e-9) - 1.0;
     let gauge = (median(first.iter().map(|s| s.gauge_cpu_us)), median(last.iter().map(|s| s.gauge_cpu_us)));
     let machine_speedup = (gauge.0 > 0.0 && gauge.1 > 0.0).then(|| gauge.0 / gauge.1 - 1.0);
-    let steady_drift = machine_speedup.map(|m| (1.0 + drift) / (1.0 + m) - 1.0);
+    // Each sample's rate is corrected by the machine speed at that sample (steps/s × gauge µs: work
+    // done per second in gauge units), so a slow stretch inside a tenth is corrected where it
+    // happened, as the plot's steady curve is; a ratio of tenth-wide averages would not pair them.
+    let measured = |t: &[Sample]| t.iter().all(|s| s.gauge_cpu_us > 0.0);
+    let work_rate = |t: &[Sample]| mean(t.iter().map(|s| s.steps_per_s * s.gauge_cpu_us));
+    let steady_drift = (measured(first) && measured(last) && !first.is_empty())
+        .then(|| work_rate(last) / work_rate(first).max(1e-9) - 1.0);
     let shm = (samples.first().map_or(0, |s| s.shm_bytes), samples.last().map_or(0, |s| s.shm_bytes));
     let p99 = (median(first.iter().map(|s| s.step_p99_us)), median(last.iter().map(|s| s.step_p99_us)));
     let text = std::fs::read_to_string(run_dir.join("eval.csv")).context("reading eval.csv")?;
@@ -619,6 +626,19 @@ mod tests {
         let v = verdict(&slow_run, &dir, &[0, 10, 20], 20.0).unwrap();
         assert!((v.steady_drift.unwrap() + 0.15).abs() < 1e-9, "{v}");
         assert!(!v.pass, "{v}");
+        // A machine that is half as fast for one sample of the first tenth: each sample is corrected
+        // where the slowness happened, so the steady drift is nil though the raw one is +33 %.
+        let hiccup: Vec<Sample> = (0..20)
+            .map(|i| {
+                let mut s = sample(i as f64, 100.0, if i == 0 { 500.0 } else { 1000.0 });
+                s.gauge_cpu_us = if i == 0 { 800.0 } else { 400.0 };
+                s
+            })
+            .collect();
+        let v = verdict(&hiccup, &dir, &[0, 10, 20], 20.0).unwrap();
+        assert!((v.steps_per_s_drift - 1.0 / 3.0).abs() < 1e-9, "{v}");
+        assert!(v.steady_drift.unwrap().abs() < 1e-9, "{v}");
+        assert!(v.pass, "{v}");
         plot(&slow_machine, &dir.join("soak.png")).unwrap();
         assert!(std::fs::metadata(dir.join("soak.png")).unwrap().len() > 10_000);
         std::fs::remove_dir_all(&dir).unwrap();
