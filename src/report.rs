@@ -351,9 +351,12 @@ fn window_note(window: Window) -> &'static str {
 
 fn notes(t: &Tables, left_out: &[String], window: Window) -> String {
     let mut s = format!(
-        "\n{}\nMean ± population std over seeds; {} seeds per cell unless marked (n=…).\n",
+        "\n{}\nMean ± population std over seeds; {} per cell unless marked (n=…).\n",
         window_note(window),
-        t.usual_seeds()
+        match t.usual_seeds() {
+            1 => "1 seed".to_string(),
+            n => format!("{n} seeds"),
+        }
     );
     for (what, list) in [("Runs with an empty M1 window", &t.empty_windows), ("Runs left out", &left_out.to_vec())] {
         if !list.is_empty() {

@@ -502,7 +502,8 @@ pub fn format_duration(secs: f64) -> String {
 }
 
 /// Overall progress: runs done of total, the running runs' steps, and an ETA from the sweep's own
-/// throughput so far (stream steps finished or evaluated per wall second, all jobs together).
+/// throughput so far (stream steps finished or evaluated per wall second, all jobs together). Steps a
+/// resumed run had done before this sweep started count toward the position, not the rate.
 struct SweepProgress {
     bar: Option<ProgressBar>,
     enabled: bool,
@@ -513,6 +514,8 @@ struct SweepProgress {
     failed_runs: usize,
     total_steps: u64,
     done_steps: u64,
+    /// Steps the resumed runs had already done when this sweep started them.
+    carried_steps: u64,
     running: BTreeMap<usize, (String, PathBuf, u64)>,
 }
 
@@ -534,6 +537,7 @@ impl SweepProgress {
             failed_runs: 0,
             total_steps,
             done_steps: 0,
+            carried_steps: 0,
             running: BTreeMap::new(),
         }
     }
@@ -552,8 +556,9 @@ impl SweepProgress {
         let current: u64 = self.running.values().map(|(_, dir, _)| last_eval_step(dir)).sum();
         let pos = self.done_steps + current;
         let elapsed = self.t0.elapsed().as_secs_f64();
-        let rate = pos as f64 / elapsed.max(1e-9);
-        let eta = if pos > 0 && self.total_steps > pos {
+        let made = pos.saturating_sub(self.carried_steps);
+        let rate = made as f64 / elapsed.max(1e-9);
+        let eta = if made > 0 && self.total_steps > pos {
             format_duration((self.total_steps - pos) as f64 / rate)
         } else if pos >= self.total_steps {
             "0s".into()
@@ -683,6 +688,9 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
             match rx.recv_timeout(Duration::from_millis(500)) {
                 Ok(Event::Started(i)) => {
                     let j = &jobs[i];
+                    if j.dir.exists() && resumable(j) {
+                        progress.carried_steps += common::resume::newest_valid(&j.dir).step.unwrap_or(0);
+                    }
                     progress.running.insert(i, (j.label(), j.dir.clone(), j.stream_steps()));
                     progress.say(&format!("streamrl sweep: start {} ({})", j.label(), states[i]));
                 }
@@ -883,6 +891,29 @@ mod tests {
         as_learn.kind = JobKind::Learn;
         fake_run(&as_learn, "complete", &[11]);
         assert!(matches!(run_state(eval), RunState::Incomplete(w) if w.contains("mode")));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn eta_counts_only_the_steps_this_sweep_made() {
+        let dir = scratch("eta");
+        std::fs::write(dir.join("eval.csv"), "step,success_rate\n50,0.1\n60,0.2\n").unwrap();
+        let mut p = SweepProgress::new(&[], false);
+        p.total_steps = 100;
+        p.t0 = Instant::now() - Duration::from_secs(10);
+        p.running.insert(0, ("r/0".into(), dir.clone(), 100));
+        // Fresh: 60 steps in 10 s.
+        let (pos, msg) = p.message();
+        assert_eq!(pos, 60);
+        assert!(msg.contains(", 6 steps/s, eta 7s"), "{msg}");
+        // Resumed from step 50: 10 steps in 10 s, so 40 more take 40 s, not the 7 s the carried
+        // steps would suggest.
+        p.carried_steps = 50;
+        let (pos, msg) = p.message();
+        assert_eq!(pos, 60);
+        assert!(msg.contains(", 1 steps/s, eta 40s"), "{msg}");
+        p.carried_steps = 70;
+        assert!(p.message().1.contains("eta after the first evaluation"), "{}", p.message().1);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
