@@ -449,6 +449,7 @@ pub struct SweepSummary {
 
 enum Event {
     Started(usize),
+    CompletedElsewhere(usize),
     Finished(usize, anyhow::Result<crate::run_dir::RunSummary>, Duration),
 }
 
@@ -675,6 +676,12 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                             return;
                         }
                         let Some(i) = queue.lock().expect("queue lock").pop_front() else { return };
+                        // Another streamrl (a second sweep over the same directory) may have completed
+                        // it since the sweep started; starting it again would clear it.
+                        if run_state(&jobs[i]) == RunState::Complete {
+                            let _ = tx.send(Event::CompletedElsewhere(i));
+                            continue;
+                        }
                         let _ = tx.send(Event::Started(i));
                         let t0 = Instant::now();
                         let r = execute(&jobs[i], opts);
@@ -693,6 +700,15 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                     }
                     progress.running.insert(i, (j.label(), j.dir.clone(), j.stream_steps()));
                     progress.say(&format!("streamrl sweep: start {} ({})", j.label(), states[i]));
+                }
+                Ok(Event::CompletedElsewhere(i)) => {
+                    let j = &jobs[i];
+                    progress.done_runs += 1;
+                    progress.done_steps += j.stream_steps();
+                    progress.carried_steps += j.stream_steps();
+                    summary.skipped += 1;
+                    progress
+                        .say(&format!("streamrl sweep: skip  {} (completed meanwhile by another streamrl)", j.label()));
                 }
                 Ok(Event::Finished(i, r, wall)) => {
                     let j = &jobs[i];
