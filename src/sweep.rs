@@ -448,26 +448,28 @@ pub struct SweepSummary {
 }
 
 enum Event {
-    Started(usize),
+    /// Job `i` started, continuing from this step (0: from scratch).
+    Started(usize, u64),
     CompletedElsewhere(usize),
     Finished(usize, anyhow::Result<crate::run_dir::RunSummary>, Duration),
 }
 
-/// Whether an incomplete run in `dir` can continue: its saved config is this job's and it has a usable
-/// checkpoint.
-fn resumable(job: &Job) -> bool {
-    let saved = std::fs::read_to_string(job.dir.join("config.toml")).ok();
-    let same =
-        saved.and_then(|t| RunConfig::from_toml(&t, &job.dir.join("config.toml")).ok()).is_some_and(|c| c == job.cfg);
-    same && job.kind == JobKind::Learn && common::resume::newest_valid(&job.dir).step.is_some()
+/// The step an incomplete run in `dir` can continue from: its newest usable checkpoint, if its saved
+/// config is this job's.
+fn resume_step(job: &Job) -> Option<u64> {
+    let saved = std::fs::read_to_string(job.dir.join("config.toml")).ok()?;
+    let same = RunConfig::from_toml(&saved, &job.dir.join("config.toml")).is_ok_and(|c| c == job.cfg);
+    if !same || job.kind != JobKind::Learn {
+        return None;
+    }
+    common::resume::newest_valid(&job.dir).step
 }
 
-/// Run one job: continue it from its newest checkpoint if it has one, else from scratch in its
+/// Run one job: continue it from `resume_from` (its [`resume_step`]) if set, else from scratch in its
 /// (cleared) run directory.
-fn execute(job: &Job, opts: &SweepOptions) -> anyhow::Result<crate::run_dir::RunSummary> {
-    let mut resume = false;
-    let run = if job.dir.exists() && resumable(job) {
-        resume = true;
+fn execute(job: &Job, resume_from: Option<u64>, opts: &SweepOptions) -> anyhow::Result<crate::run_dir::RunSummary> {
+    let resume = resume_from.is_some();
+    let run = if resume {
         RunDir::open(&job.dir)?
     } else {
         if job.dir.exists() {
@@ -682,9 +684,10 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                             let _ = tx.send(Event::CompletedElsewhere(i));
                             continue;
                         }
-                        let _ = tx.send(Event::Started(i));
+                        let from = resume_step(&jobs[i]);
+                        let _ = tx.send(Event::Started(i, from.unwrap_or(0)));
                         let t0 = Instant::now();
-                        let r = execute(&jobs[i], opts);
+                        let r = execute(&jobs[i], from, opts);
                         let _ = tx.send(Event::Finished(i, r, t0.elapsed()));
                     }
                 })
@@ -693,11 +696,9 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
         drop(tx);
         loop {
             match rx.recv_timeout(Duration::from_millis(500)) {
-                Ok(Event::Started(i)) => {
+                Ok(Event::Started(i, from)) => {
                     let j = &jobs[i];
-                    if j.dir.exists() && resumable(j) {
-                        progress.carried_steps += common::resume::newest_valid(&j.dir).step.unwrap_or(0);
-                    }
+                    progress.carried_steps += from;
                     progress.running.insert(i, (j.label(), j.dir.clone(), j.stream_steps()));
                     progress.say(&format!("streamrl sweep: start {} ({})", j.label(), states[i]));
                 }
