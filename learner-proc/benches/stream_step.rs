@@ -5,8 +5,9 @@
 //! (actor's arrays here, critic's on the partner thread, concurrently).
 //!
 //! `cargo bench -p learner-proc` runs criterion on each, then prints a table of medians measured
-//! interleaved in this process (rounds of steps, then floor passes), with step ÷ floor per round, and
-//! finally runs `bench/pytorch_stream_ac.py` (the PyTorch reference of adaptive-obgd+ln, one thread)
+//! interleaved in this process (rounds of steps, then floor passes), with step ÷ floor per round, then
+//! the same step split as learner-proc runs it (`prepare` while the world steps, then the critical
+//! path the world waits for), and finally runs `bench/pytorch_stream_ac.py` (the PyTorch reference of adaptive-obgd+ln, one thread)
 //! between two Rust measurements and prints the ratio.
 //!
 //! Environment: `STREAMRL_BENCH_TABLE_ONLY=1` skips criterion; `STREAMRL_BENCH_METHODS=obgd,adam` and
@@ -58,21 +59,37 @@ impl Stream {
 
     /// act(s_t), then update(s_t, a_t, r, s_{t+1}) — the lockstep order of the pipeline.
     fn step(&mut self) {
+        self.step_with(false);
+    }
+
+    /// As [`Self::step`] in learner-proc's order: act, then `prepare(s_t, a_t)` (run while the world
+    /// steps: the last update's critic step, V(s_t), ObGD's actor trace), then the update without
+    /// its critic step; returns the seconds of (act + update, prepare).
+    fn step_with(&mut self, prepare: bool) -> (f64, f64) {
         let n = self.obs.len() as u64;
         let (i, j) = ((self.t % n) as usize, ((self.t + 1) % n) as usize);
         let s = &self.obs[i];
+        let t0 = Instant::now();
         self.learner.act(s, &mut self.action);
+        let t1 = Instant::now();
+        if prepare {
+            self.learner.prepare(s, &self.action);
+        }
+        let t2 = Instant::now();
         let done = (self.t + 1).is_multiple_of(EPISODE);
-        let info = self.learner.update(&Transition {
+        let t = Transition {
             obs: s,
             action: &self.action,
             reward: 0.1 * s[0],
             next_obs: &self.obs[j],
             terminated: false,
             truncated: done,
-        });
+        };
+        // With prepare, learner-proc's update: the critic's step is owed to the next prepare.
+        let info = if prepare { self.learner.update_deferring_critic(&t) } else { self.learner.update(&t) };
         black_box(info);
         self.t += 1;
+        ((t1 - t0 + t2.elapsed()).as_secs_f64(), (t2 - t1).as_secs_f64())
     }
 }
 
@@ -240,6 +257,56 @@ fn table() {
     }
 }
 
+/// The pipeline's critical path on one thread: learner-proc prepares each update while the world
+/// steps, so the world waits only for act + the rest of the update. Same work per step as the
+/// table above; here nothing runs between prepare and update, so caches are warmer than in a run.
+fn prepared_table() {
+    let isa = Isa::detect();
+    let (rounds, iters) = (21, 200);
+    println!("\nwith prepare (1 thread; learner-proc's order, `learner.threads = 1`): what the world waits for");
+    println!(
+        "{:<26} {:>10} {:>12} {:>11} {:>11} {:>12}",
+        "method", "step µs", "critical µs", "prepare µs", "floor1t µs", "crit÷floor"
+    );
+    let only = std::env::var("STREAMRL_BENCH_METHODS").ok();
+    for m in METHODS {
+        if only.as_ref().is_some_and(|o| !o.split(',').any(|n| n == m.name())) {
+            continue;
+        }
+        let mut floor = Floor::new(m);
+        let mut s = Stream::new(m, 1);
+        if !s.learner.can_prepare() {
+            println!("{:<26} (does not prepare)", m.name());
+            continue;
+        }
+        let (mut st, mut cr, mut pr, mut f1, mut r) = (vec![], vec![], vec![], vec![], vec![]);
+        for _ in 0..rounds {
+            let (mut c, mut p) = (0.0, 0.0);
+            for _ in 0..iters {
+                let (a, b) = s.step_with(true);
+                c += a;
+                p += b;
+            }
+            let (c, p) = (c * 1e6 / iters as f64, p * 1e6 / iters as f64);
+            let f = time_per_iter(iters, || floor.pass(isa));
+            st.push(c + p);
+            cr.push(c);
+            pr.push(p);
+            f1.push(f);
+            r.push(c / f);
+        }
+        println!(
+            "{:<26} {:>10.1} {:>12.1} {:>11.1} {:>11.1} {:>12.2}",
+            m.name(),
+            median(&mut st),
+            median(&mut cr),
+            median(&mut pr),
+            median(&mut f1),
+            median(&mut r)
+        );
+    }
+}
+
 fn main() {
     if std::env::var_os("STREAMRL_BENCH_TABLE_ONLY").is_none() {
         let mut c = Criterion::default()
@@ -250,6 +317,9 @@ fn main() {
         c.final_summary();
     }
     table();
+    if std::env::var("STREAMRL_BENCH_THREADS").ok().as_deref().is_none_or(|t| t == "1") {
+        prepared_table();
+    }
     if std::env::var_os("STREAMRL_BENCH_NO_TORCH").is_none() {
         pytorch_side_by_side();
     }

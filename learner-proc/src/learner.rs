@@ -45,11 +45,28 @@ impl Learner {
         }
     }
 
+    /// While the world steps: the rest of the last update and the start of the next, on
+    /// `(obs, action)` (Stream-AC: [`StreamLearner::prepare`]; PPO: nothing).
+    pub fn prepare(&mut self, obs: &[f32], action: &[f32]) {
+        if let Learner::Stream(l) = self {
+            l.prepare(obs, action);
+        }
+    }
+
+    /// Finish any work [`Self::learn`] left owed (Stream-AC: [`StreamLearner::settle`]).
+    pub fn settle(&mut self) {
+        if let Learner::Stream(l) = self {
+            l.settle();
+        }
+    }
+
     /// Learn from one transition; `Err` names a non-finite quantity (never passed on to the world).
-    pub fn learn(&mut self, t: &Transition) -> Result<(), &'static str> {
+    /// With `defer`, a Stream-AC learner leaves its critic's step owed
+    /// ([`StreamLearner::update_deferring_critic`]).
+    pub fn learn(&mut self, t: &Transition, defer: bool) -> Result<(), &'static str> {
         match self {
             Learner::Stream(l) => {
-                let info = l.update(t);
+                let info = if defer { l.update_deferring_critic(t) } else { l.update(t) };
                 if info.delta.is_finite() { Ok(()) } else { Err("TD error") }
             }
             Learner::Ppo(l) => {

@@ -40,6 +40,8 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     let cfg = RunConfig::load(&args.config_path())?;
     let (obs_dim, act_dim) = cfg.task.name.dims();
     let mut stream = LearnerStream::new(&cfg, obs_dim, act_dim)?;
+    // The world steps while we wait for it: finish each update and start the next in that time.
+    stream.set_use_world_time(true);
     if let Some(v) = args.protocol_version {
         stream.set_protocol_version(v);
     }
@@ -204,6 +206,12 @@ fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
         }
         if stop.load(Ordering::Relaxed) {
             shutting_down = true;
+        }
+        if !shutting_down {
+            // The world is stepping now: start the next update in its shadow.
+            let t = Instant::now();
+            stream.prepare_next();
+            latency.record("prepare", t.elapsed());
         }
     }
     let seconds = started.map_or(0.0, |t| t.elapsed().as_secs_f64());

@@ -132,7 +132,7 @@ pub struct Network {
     tmp: Vec<f32>,
 }
 
-fn same_bits(a: &[f32], b: &[f32]) -> bool {
+pub(crate) fn same_bits(a: &[f32], b: &[f32]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
@@ -419,6 +419,15 @@ impl Network {
             norm += vec_trace(isa, rule, trace, second_moment, r, g);
         }
         norm
+    }
+
+    /// The log-std's part of a pass B (actor only): what [`Self::trace_step`] does last with
+    /// `g_log_std`, for a step whose other tensors were traced earlier ([`Self::trace_step`] with
+    /// `None`). Returns its contribution to the norm.
+    pub fn log_std_trace(&mut self, g_log_std: &[f32], rule: TraceRule) -> f64 {
+        let r = self.layout.log_std.clone().expect("the actor has a log-std");
+        let NetState { trace, second_moment, .. } = &mut self.state;
+        vec_trace(self.isa, rule, trace, second_moment, r, g_log_std)
     }
 
     /// Adam's backward pass: the loss gradient of the MLP for `terms` = [(slot, ∂loss/∂head output)]

@@ -7,6 +7,10 @@
 //!   the updated weights and answer;
 //! * overlapped (`pipeline.overlap`): sample `a' ~ π(s')` with the *pre-update* weights, answer at once,
 //!   then update while the world steps. The behaviour policy then lags the learned one by one update.
+//!
+//! In lockstep, learner-proc also uses the time the world steps ([`LearnerStream::set_use_world_time`]):
+//! it answers once δ and the actor's step are done and runs the critic's step, and what of the next
+//! update needs no new data, before the next step arrives. That changes when work is done, not what.
 
 use common::config::RunConfig;
 use common::nn::Arch;
@@ -140,6 +144,7 @@ pub struct LearnerStream {
     learner: Learner,
     steps_total: u64,
     overlap: bool,
+    use_world_time: bool,
     eval_steps: Vec<u64>,
     next_eval: usize,
     snapshot_index: u64,
@@ -184,6 +189,7 @@ impl LearnerStream {
             learner,
             steps_total: cfg.steps,
             overlap: cfg.pipeline.overlap,
+            use_world_time: false,
             eval_steps: cfg.eval.eval_steps(cfg.steps),
             next_eval: 0,
             snapshot_index: 0,
@@ -216,6 +222,7 @@ impl LearnerStream {
         if self.pending.is_some() {
             return Err(StreamError::Protocol { seq: self.expect_seq, message: "checkpoint with an update pending" });
         }
+        self.learner.settle();
         self.check_weights()?;
         Ok(LearnerCheckpoint {
             seed: self.seed,
@@ -437,8 +444,9 @@ impl LearnerStream {
             terminated,
             truncated,
         };
+        let defer = self.use_world_time && !self.overlap;
         self.learner
-            .learn(&t)
+            .learn(&t, defer)
             .map_err(|quantity| StreamError::Diverged { step: self.learner.step_count(), quantity })?;
         let k = self.learner.step_count();
         self.checkpoint_due =
@@ -515,6 +523,28 @@ impl LearnerStream {
             self.write_action(out, step.seq, Some(&self.action), false);
         }
         Ok(Handled { transition: true, episode_end, stop })
+    }
+
+    /// Answer the world as soon as the actor has stepped, and finish each update (the critic's
+    /// step) and start the next one in [`Self::prepare_next`], while the world steps. Same bits;
+    /// off by default (an in-process loop has no world time to use). Lockstep mode only.
+    pub fn set_use_world_time(&mut self, on: bool) {
+        self.use_world_time = on;
+    }
+
+    /// While the world steps on the answer just sent (with [`Self::set_use_world_time`]): the rest of
+    /// the last update and the part of the coming one that needs neither its reward nor its next
+    /// observation ([`Learner::prepare`]). Call it after the answer is sent and after any
+    /// checkpoint of this step.
+    pub fn prepare_next(&mut self) {
+        if !self.use_world_time || self.overlap {
+            return;
+        }
+        if self.has_state && self.pending.is_none() {
+            self.learner.prepare(&self.obs, &self.action);
+        } else {
+            self.learner.settle();
+        }
     }
 
     /// Overlapped mode: run the update deferred by [`Self::on_step`] (a no-op otherwise).

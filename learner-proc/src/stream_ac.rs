@@ -4,6 +4,11 @@
 //! [`StreamLearner::update`] reads top to bottom as the SEED `update_params` does: forward passes,
 //! δ, then the policy and the value step on the same δ. The two networks are independent once δ is
 //! known, so with `threads = 2` the critic's half runs on a second core ([`crate::partner`]).
+//!
+//! In the pipeline the world waits for the next action, which needs only δ and the actor's step;
+//! learner-proc answers after those ([`StreamLearner::update_deferring_critic`]) and, while the world
+//! steps, does the rest: the critic's step and its pass over s, and for ObGD the actor's trace
+//! ([`StreamLearner::prepare`]). The bits are those of [`StreamLearner::update`].
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -19,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::adam_td0::AdamTd0;
 use crate::adaptive_obgd::AdaptiveObGd;
 use crate::cbp::{Cbp, CbpParams, Replacement};
-use crate::network::{NetState, Network, Pending, StateKind};
+use crate::network::{NetState, Network, Pending, StateKind, same_bits};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::obgd::ObGd;
 use crate::partner::{Partner, join};
@@ -56,6 +61,8 @@ struct Buffers {
     g_log_std: Vec<f32>,
     actor_replaced: Vec<Replacement>,
     critic_replaced: Vec<Replacement>,
+    prepared_obs: Vec<f32>,
+    prepared_action: Vec<f32>,
 }
 
 /// What the policy step needs besides the network.
@@ -116,6 +123,27 @@ pub struct StreamLearner {
     delta_sign: f32,
     partner: Option<Partner>,
     buf: Buffers,
+    prepared: Option<Prepared>,
+    critic_owed: Option<CriticOwed>,
+}
+
+/// The actor's part of the coming update that [`StreamLearner::prepare`] did early (ObGD): the
+/// trace holds the gradient of `(obs, action)` (kept in [`Buffers`]) but the log-std's, which
+/// depends on sign(δ).
+#[derive(Debug, Clone, Copy)]
+struct Prepared {
+    actor_version: u64,
+    /// Σ|z| of the traced tensors (ObGD's norm without the log-std).
+    actor_norm: f64,
+}
+
+/// The critic's step of the last update, not yet run (see [`StreamLearner::update_deferring_critic`]):
+/// what `value_step` needs besides the critic, whose forward slots of s and s' are still cached.
+#[derive(Debug, Clone, Copy)]
+struct CriticOwed {
+    slots: [usize; 2],
+    delta: f32,
+    done: bool,
 }
 
 /// The weights a learner starts from: `cfg.pretrained` if set (a checkpoint without a critic gets a
@@ -224,6 +252,8 @@ impl StreamLearner {
             steps: 0,
             delta_sign: 1.0,
             partner,
+            prepared: None,
+            critic_owed: None,
             buf: Buffers {
                 act_input: vec![0.0; arch.obs_dim],
                 s: vec![0.0; arch.obs_dim],
@@ -232,6 +262,8 @@ impl StreamLearner {
                 g_log_std: vec![0.0; a],
                 actor_replaced: Vec::new(),
                 critic_replaced: Vec::new(),
+                prepared_obs: vec![0.0; arch.obs_dim],
+                prepared_action: vec![0.0; a],
             },
         })
     }
@@ -265,15 +297,76 @@ impl StreamLearner {
         );
     }
 
+    /// Whether [`Self::prepare`] and [`Self::update_deferring_critic`] may move work out of the
+    /// update the world waits for: on one thread (the partner's speculative critic pass would take
+    /// the forward slots an owed critic step reads) and without observation normalisation.
+    pub fn can_prepare(&self) -> bool {
+        self.partner.is_none() && self.obs_norm.is_none()
+    }
+
+    /// Run the critic's step that [`Self::update_deferring_critic`] left owed, if any, and return
+    /// what it did. Every reader of the critic runs it first, so the owed step is never observable.
+    pub fn settle(&mut self) -> Option<NetUpdate> {
+        let owed = self.critic_owed.take()?;
+        let _ftz = FlushDenormals::new();
+        let Self { critic, value_opt, buf, gamma, residual_critic, .. } = self;
+        let replaced = &mut buf.critic_replaced;
+        Some(value_step(critic, value_opt, owed.slots, owed.delta, owed.done, *gamma, *residual_critic, replaced))
+    }
+
+    /// The work of the coming update on `(obs, action)` that needs neither its reward nor its next
+    /// observation, for the time the world steps on `action`: the critic's owed step, then the
+    /// critic's forward pass of `obs` (V(s) of the coming update; it applies that step on the way),
+    /// and for ObGD the actor's trace `z ← γλ·z + ∇log π(action|obs)` (no δ in it, spec §1.2; the
+    /// log-std's term waits for sign(δ)). The coming [`Self::update`] must be on `(obs, action)`.
+    /// The bits are those of an unprepared update. A no-op unless [`Self::can_prepare`].
+    pub fn prepare(&mut self, obs: &[f32], action: &[f32]) {
+        assert!(
+            obs.len() == self.arch.obs_dim && action.len() == self.arch.act_dim,
+            "prepare: observation/action length"
+        );
+        assert!(self.prepared.is_none(), "prepare: the previous prepared update has not run");
+        if !self.can_prepare() {
+            return;
+        }
+        self.settle();
+        let _ftz = FlushDenormals::new();
+        let Self { actor, critic, buf, policy_opt, .. } = self;
+        critic.forward([obs]);
+        let Optimizer::ObGd(o) = policy_opt else { return };
+        let [pi] = actor.forward([obs]); // act's pass, from the cache
+        let (mean, log_std) = actor.head(pi);
+        log_prob_grad(mean, log_std, action, &mut buf.g_mean, &mut buf.g_log_std);
+        let actor_norm = actor.trace_step(pi, &buf.g_mean, None, o.rule());
+        buf.prepared_obs.copy_from_slice(obs);
+        buf.prepared_action.copy_from_slice(action);
+        self.prepared = Some(Prepared { actor_version: self.actor.state.version, actor_norm });
+    }
+
     /// One Stream-AC update on transition `t` (spec §1.4; `t.action` is the policy's unclipped,
     /// unmasked action). Exact in any call order: forward passes cached by [`Self::act`] are reused
     /// only for the same input under the same weights.
     pub fn update(&mut self, t: &Transition) -> UpdateInfo {
+        self.update_inner(t, false)
+    }
+
+    /// [`Self::update`], but the critic's step (it needs δ, not the world) is left owed until
+    /// [`Self::settle`], [`Self::prepare`] or any reader of the critic runs it: learner-proc answers
+    /// the world after the actor's step and settles the critic while the world steps. Same bits as
+    /// [`Self::update`]; the result's `critic` part is left at its default. Plain [`Self::update`]
+    /// unless [`Self::can_prepare`].
+    pub fn update_deferring_critic(&mut self, t: &Transition) -> UpdateInfo {
+        let defer = self.can_prepare();
+        self.update_inner(t, defer)
+    }
+
+    fn update_inner(&mut self, t: &Transition, defer_critic: bool) -> UpdateInfo {
         let arch = self.arch;
         assert!(
             t.obs.len() == arch.obs_dim && t.next_obs.len() == arch.obs_dim && t.action.len() == arch.act_dim,
             "update: transition lengths"
         );
+        self.settle();
         let _ftz = FlushDenormals::new();
         let done = t.terminated || t.truncated;
         // §2.3, off by default.
@@ -291,6 +384,18 @@ impl StreamLearner {
                 self.buf.s_next.copy_from_slice(t.next_obs);
             }
         }
+        // A prepared actor (ObGD, see `prepare`) has its trace done but the log-std's: only the norm
+        // so far is carried over.
+        let prepared = self.prepared.take();
+        if let Some(p) = prepared {
+            assert!(
+                same_bits(&self.buf.prepared_obs, &self.buf.s)
+                    && same_bits(&self.buf.prepared_action, t.action)
+                    && p.actor_version == self.actor.state.version,
+                "update: not the transition that was prepared"
+            );
+        }
+        let traced = prepared.map(|p| p.actor_norm);
         let Self { actor, critic, partner, buf, policy_opt, value_opt, .. } = self;
         let (s, s_next) = (&buf.s[..], &buf.s_next[..]);
 
@@ -314,11 +419,15 @@ impl StreamLearner {
         let (gamma, residual) = (self.gamma, self.residual_critic);
         let (g_mean, g_log_std, actor_replaced) = (&mut buf.g_mean, &mut buf.g_log_std, &mut buf.actor_replaced);
         let critic_replaced = &mut buf.critic_replaced;
-        let mut policy_half = || policy_step(actor, policy_opt, pi, &policy, g_mean, g_log_std, actor_replaced);
+        let mut policy_half = || policy_step(actor, policy_opt, pi, &policy, traced, g_mean, g_log_std, actor_replaced);
         let mut value_half =
             || value_step(critic, value_opt, [vs, vs_next], delta, done, gamma, residual, critic_replaced);
         let (actor_info, critic_info) = match partner.as_mut() {
             Some(p) => p.join(policy_half, value_half),
+            None if defer_critic => {
+                self.critic_owed = Some(CriticOwed { slots: [vs, vs_next], delta, done });
+                (policy_half(), NetUpdate::default())
+            }
             // One thread: the critic's backward right after its forward and the actor's right before
             // the next `act`, so that each network's arrays are touched twice while still in cache.
             None => {
@@ -337,8 +446,9 @@ impl StreamLearner {
         &self.actor.state.params
     }
 
-    /// The critic's current weights (the pending step applied first).
+    /// The critic's current weights (an owed and the pending step applied first).
     pub fn critic_params(&mut self) -> &[f32] {
+        self.settle();
         let _ftz = FlushDenormals::new();
         self.critic.flush();
         &self.critic.state.params
@@ -351,8 +461,9 @@ impl StreamLearner {
         &self.actor.state
     }
 
-    /// The critic's full state, pending step applied.
+    /// The critic's full state, an owed and the pending step applied.
     pub fn critic_state(&mut self) -> &NetState {
+        self.settle();
         let _ftz = FlushDenormals::new();
         self.critic.flush();
         &self.critic.state
@@ -360,6 +471,10 @@ impl StreamLearner {
 
     /// The complete state, as it is (a pending step stays pending, so saving changes nothing).
     pub fn state(&self) -> StreamLearnerState {
+        assert!(
+            self.prepared.is_none() && self.critic_owed.is_none(),
+            "state: taken inside a prepared update or with the critic's step owed (settle first)"
+        );
         StreamLearnerState {
             method: self.method,
             arch_id: self.arch.id(),
@@ -396,6 +511,8 @@ impl StreamLearner {
         self.reward_scale = s.reward_scale;
         self.steps = s.steps;
         self.delta_sign = s.delta_sign;
+        self.prepared = None;
+        self.critic_owed = None;
         Ok(())
     }
 
@@ -415,6 +532,7 @@ impl StreamLearner {
     /// Test hook of the divergence guard: make one critic weight NaN, as a diverging update would.
     #[doc(hidden)]
     pub fn poison_for_testing(&mut self) {
+        self.settle();
         self.critic.flush();
         self.critic.state.params[0] = f32::NAN;
         self.critic.state.version += 1;
@@ -433,6 +551,7 @@ impl StreamLearner {
     /// Save actor and critic as a safetensors checkpoint (Agent state-dict names) with the method,
     /// seed and step count as metadata.
     pub fn save(&mut self, path: &Path) -> Result<(), LearnerError> {
+        self.settle();
         let meta = BTreeMap::from([
             ("streamrl.method".to_string(), self.method.name().to_string()),
             ("streamrl.seed".to_string(), self.seed.to_string()),
@@ -485,12 +604,15 @@ impl StreamLearner {
 }
 
 /// The policy step (spec §1.4): trace `z_θ ← γλ z_θ + ∇log π(a|s) + c·sign(δ)·∇H` and ObGD /
-/// AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (spec §3).
+/// AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (spec §3). `traced` is set
+/// when [`StreamLearner::prepare`] has traced all but the log-std (ObGD; its Σ|z| so far).
+#[allow(clippy::too_many_arguments)]
 fn policy_step(
     actor: &mut Network,
     opt: &mut Optimizer,
     slot: usize,
     p: &PolicyStep,
+    traced: Option<f64>,
     g_mean: &mut [f32],
     g_log_std: &mut [f32],
     replaced: &mut Vec<Replacement>,
@@ -505,7 +627,10 @@ fn policy_step(
     match opt {
         Optimizer::ObGd(o) => {
             g_log_std.iter_mut().for_each(|g| *g += entropy);
-            let norm = actor.trace_step(slot, g_mean, Some(g_log_std), o.rule());
+            let norm = match traced {
+                None => actor.trace_step(slot, g_mean, Some(g_log_std), o.rule()),
+                Some(n) => n + actor.log_std_trace(g_log_std, o.rule()),
+            };
             let step = o.step_size(p.delta, norm);
             let replacements = actor.cbp_replace(replaced);
             actor.defer(o.pending(step, p.delta, p.done));

@@ -23,6 +23,10 @@ enum Order {
     Overlapped,
     /// lockstep, and read the weights after every update
     LockstepReading,
+    /// lockstep, the critic's step of each update left owed until the next
+    Deferred,
+    /// lockstep with `prepare(s_t, a_t)` between `act` and a critic-deferring update (learner-proc)
+    Prepared,
 }
 
 fn run(method: Method, threads: usize, order: Order, steps: usize) -> (Vec<f32>, Vec<f32>) {
@@ -39,8 +43,16 @@ fn run(method: Method, threads: usize, order: Order, steps: usize) -> (Vec<f32>,
             Order::UpdateOnly => {}
             Order::Lockstep | Order::LockstepReading => l.act(&stream.obs[t], &mut a),
             Order::Overlapped => l.act(&stream.obs[t + 1], &mut a),
+            Order::Deferred => l.act(&stream.obs[t], &mut a),
+            Order::Prepared => {
+                l.act(&stream.obs[t], &mut a);
+                l.prepare(&stream.obs[t], &stream.actions[t]);
+            }
         }
-        l.update(&stream.transition(t));
+        match order {
+            Order::Deferred | Order::Prepared => l.update_deferring_critic(&stream.transition(t)),
+            _ => l.update(&stream.transition(t)),
+        };
         if order == Order::LockstepReading {
             let _ = l.actor_params();
             let _ = l.critic_params();
@@ -58,6 +70,31 @@ fn same_seed_same_bits_on_one_or_two_threads() {
         assert_eq!(a, run(m, 2, Order::LockstepReading, 300), "{m:?}: reading the weights changes nothing");
         assert_ne!(a, run(m, 2, Order::Lockstep, 299), "{m:?}: the last update changed the weights");
     }
+}
+
+#[test]
+fn prepared_and_critic_deferring_updates_have_the_bits_of_plain_ones() {
+    // Over 300 steps with episode ends (trace resets) every 37: ObGD's early actor trace and late
+    // log-std term, every method's owed critic step (CBP replacing units, Adam's residual gradient).
+    for m in METHODS {
+        let (mut cfg, arch) = small(m, 7, 3, 24, 3, m.layer_norm());
+        assert!(StreamLearner::new(&cfg, arch, 17).unwrap().can_prepare(), "{m:?}: prepares on one thread");
+        cfg.threads = 2;
+        assert!(!StreamLearner::new(&cfg, arch, 17).unwrap().can_prepare(), "{m:?}: not with a partner");
+        let plain = run(m, 1, Order::Lockstep, 300);
+        assert_eq!(plain, run(m, 1, Order::Deferred, 300), "{m:?}: critic deferred vs not");
+        assert_eq!(plain, run(m, 1, Order::Prepared, 300), "{m:?}: prepared vs not");
+    }
+}
+
+#[test]
+#[should_panic(expected = "not the transition that was prepared")]
+fn an_update_on_another_transition_than_the_prepared_one_is_refused() {
+    let (cfg, arch) = small(Method::ObGd, 7, 3, 24, 3, false);
+    let mut l = StreamLearner::new(&cfg, arch, 17).unwrap();
+    let stream = RandomStream::new(&arch, 4, 37, 1.0, 2);
+    l.prepare(&stream.obs[0], &stream.actions[0]);
+    l.update(&stream.transition(1));
 }
 
 #[test]
