@@ -7,8 +7,8 @@
 //! `cargo bench -p learner-proc` runs criterion on each, then prints a table of medians measured
 //! interleaved in this process (rounds of steps, then floor passes), with step ÷ floor per round, then
 //! the same step split as learner-proc runs it (`prepare` while the world steps, then the critical
-//! path the world waits for), and finally runs `bench/pytorch_stream_ac.py` (the PyTorch reference of adaptive-obgd+ln, one thread)
-//! between two Rust measurements and prints the ratio.
+//! path the world waits for), and finally runs `bench/pytorch_stream_ac.py` (the PyTorch reference of
+//! adaptive-obgd+ln, one thread) between two Rust measurements and prints the ratio.
 //!
 //! Environment: `STREAMRL_BENCH_TABLE_ONLY=1` skips criterion; `STREAMRL_BENCH_METHODS=obgd,adam` and
 //! `STREAMRL_BENCH_THREADS=1` narrow the table; `STREAMRL_BENCH_NO_TORCH=1` skips PyTorch;
@@ -206,6 +206,11 @@ fn pytorch_side_by_side() {
     }
 }
 
+/// Whether `STREAMRL_BENCH_METHODS` (config names, comma-separated; all if unset) includes `m`.
+fn selected(m: Method) -> bool {
+    std::env::var("STREAMRL_BENCH_METHODS").map_or(true, |o| o.split(',').any(|n| n == m.name()))
+}
+
 /// Interleaved rounds: steps, 1-thread floor, 2-thread floor; medians and per-round ratios.
 fn table() {
     let isa = Isa::detect();
@@ -219,13 +224,9 @@ fn table() {
         "method/threads", "MB", "step µs", "floor1t µs", "floor2t µs", "÷floor1t", "÷floor2t"
     );
     let mut partner = Partner::new().expect("partner");
-    // STREAMRL_BENCH_METHODS=obgd,adam (config names) and STREAMRL_BENCH_THREADS=1 narrow the table.
-    let only = std::env::var("STREAMRL_BENCH_METHODS").ok();
+    // STREAMRL_BENCH_THREADS=1 narrows the table to one thread count.
     let threads_only: Option<usize> = std::env::var("STREAMRL_BENCH_THREADS").ok().and_then(|v| v.parse().ok());
-    for m in METHODS {
-        if only.as_ref().is_some_and(|o| !o.split(',').any(|n| n == m.name())) {
-            continue;
-        }
+    for m in METHODS.into_iter().filter(|&m| selected(m)) {
         let mut floor = Floor::new(m);
         for threads in [1, 2] {
             if threads_only.is_some_and(|t| t != threads) {
@@ -268,11 +269,7 @@ fn prepared_table() {
         "{:<26} {:>10} {:>12} {:>11} {:>11} {:>12}",
         "method", "step µs", "critical µs", "prepare µs", "floor1t µs", "crit÷floor"
     );
-    let only = std::env::var("STREAMRL_BENCH_METHODS").ok();
-    for m in METHODS {
-        if only.as_ref().is_some_and(|o| !o.split(',').any(|n| n == m.name())) {
-            continue;
-        }
+    for m in METHODS.into_iter().filter(|&m| selected(m)) {
         let mut floor = Floor::new(m);
         let mut s = Stream::new(m, 1);
         if !s.learner.can_prepare() {

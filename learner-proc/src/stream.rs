@@ -444,9 +444,8 @@ impl LearnerStream {
             terminated,
             truncated,
         };
-        let defer = self.use_world_time && !self.overlap;
         self.learner
-            .learn(&t, defer)
+            .learn(&t, self.use_world_time)
             .map_err(|quantity| StreamError::Diverged { step: self.learner.step_count(), quantity })?;
         let k = self.learner.step_count();
         self.checkpoint_due =
@@ -527,9 +526,10 @@ impl LearnerStream {
 
     /// Answer the world as soon as the actor has stepped, and finish each update (the critic's
     /// step) and start the next one in [`Self::prepare_next`], while the world steps. Same bits;
-    /// off by default (an in-process loop has no world time to use). Lockstep mode only.
+    /// off by default (an in-process loop has no world time to use). Lockstep mode only: ignored
+    /// when overlapped.
     pub fn set_use_world_time(&mut self, on: bool) {
-        self.use_world_time = on;
+        self.use_world_time = on && !self.overlap;
     }
 
     /// While the world steps on the answer just sent (with [`Self::set_use_world_time`]): the rest of
@@ -537,7 +537,7 @@ impl LearnerStream {
     /// observation ([`Learner::prepare`]). Call it after the answer is sent and after any
     /// checkpoint of this step.
     pub fn prepare_next(&mut self) {
-        if !self.use_world_time || self.overlap {
+        if !self.use_world_time {
             return;
         }
         if self.has_state && self.pending.is_none() {

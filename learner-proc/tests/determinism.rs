@@ -41,9 +41,8 @@ fn run(method: Method, threads: usize, order: Order, steps: usize) -> (Vec<f32>,
     for t in 0..steps {
         match order {
             Order::UpdateOnly => {}
-            Order::Lockstep | Order::LockstepReading => l.act(&stream.obs[t], &mut a),
+            Order::Lockstep | Order::LockstepReading | Order::Deferred => l.act(&stream.obs[t], &mut a),
             Order::Overlapped => l.act(&stream.obs[t + 1], &mut a),
-            Order::Deferred => l.act(&stream.obs[t], &mut a),
             Order::Prepared => {
                 l.act(&stream.obs[t], &mut a);
                 l.prepare(&stream.obs[t], &stream.actions[t]);
