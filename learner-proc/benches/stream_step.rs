@@ -5,7 +5,8 @@
 //! (actor's arrays here, critic's on the partner thread, concurrently).
 //!
 //! `cargo bench -p learner-proc` runs criterion on each, then prints a table of medians measured
-//! interleaved in this process (rounds of steps, then floor passes), with step ÷ floor per round, then
+//! interleaved in this process (rounds of steps, then floor passes), with step ÷ floor per round and
+//! the ratio an exact two-pass step cannot go below by streaming alone (`two_pass_ratio`), then
 //! the same step split as learner-proc runs it (`prepare` while the world steps, then the critical
 //! path the world waits for), and finally runs `bench/pytorch_stream_ac.py` (the PyTorch reference of
 //! adaptive-obgd+ln, one thread) between two Rust measurements and prints the ratio.
@@ -131,6 +132,26 @@ impl Floor {
     }
 }
 
+/// Bytes an exact two-pass step of `m` moves ÷ the floor's bytes, when nothing stays in cache
+/// between the passes. No single pass exists: the step size needs the L1 norm of the whole new
+/// trace, so the step it sets is applied by the next pass A.
+fn two_pass_ratio(m: Method) -> f64 {
+    // Streams of parameter size: (floor, pass A, pass B without its reads of W).
+    let (floor, a, b) = match m {
+        // floor: w, z rewritten. A: reads w, z, writes w. B: rewrites z.
+        Method::ObGd => (4.0, 3.0, 2.0),
+        // floor: w, m, v rewritten. A: the same, from the recomputed gradient. B: nothing else.
+        Method::Adam => (6.0, 6.0, 0.0),
+        // floor: w, z, v rewritten. A: reads w, z, v, writes w. B: rewrites z, v.
+        _ => (6.0, 4.0, 4.0),
+    };
+    let arch = Arch::paper(OBS, ACT, m.layer_norm());
+    // Every pass B also reads W for Wᵀ·ga, except the first layer's (no layer below).
+    let first = (OBS * arch.hidden) as f64;
+    let p = [arch.actor_param_count(), arch.critic_param_count()].map(|n| n as f64);
+    p.iter().map(|&n| (a + b) * n + (n - first)).sum::<f64>() / p.iter().map(|&n| floor * n).sum::<f64>()
+}
+
 fn name(m: Method, threads: usize) -> String {
     format!("{}/{}t", m.name(), threads)
 }
@@ -220,8 +241,8 @@ fn table() {
         "\nstream step vs memory floor (obs {OBS}, act {ACT}, 3×256 tanh; ISA {isa:?}; {rounds} rounds × {iters}; medians)"
     );
     println!(
-        "{:<26} {:>9} {:>10} {:>11} {:>11} {:>10} {:>10}",
-        "method/threads", "MB", "step µs", "floor1t µs", "floor2t µs", "÷floor1t", "÷floor2t"
+        "{:<26} {:>9} {:>10} {:>11} {:>11} {:>10} {:>10} {:>8}",
+        "method/threads", "MB", "step µs", "floor1t µs", "floor2t µs", "÷floor1t", "÷floor2t", "2-pass"
     );
     let mut partner = Partner::new().expect("partner");
     // STREAMRL_BENCH_THREADS=1 narrows the table to one thread count.
@@ -245,17 +266,22 @@ fn table() {
                 r2.push(a / c);
             }
             println!(
-                "{:<26} {:>9.2} {:>10.1} {:>11.1} {:>11.1} {:>10.2} {:>10.2}",
+                "{:<26} {:>9.2} {:>10.1} {:>11.1} {:>11.1} {:>10.2} {:>10.2} {:>8.2}",
                 name(m, threads),
                 floor.bytes() as f64 / 1e6,
                 median(&mut st),
                 median(&mut f1),
                 median(&mut f2),
                 median(&mut r1),
-                median(&mut r2)
+                median(&mut r2),
+                two_pass_ratio(m)
             );
         }
     }
+    println!(
+        "2-pass: the bytes an exact step moves ÷ the floor's, nothing kept in cache between its passes (the\n\
+         least ÷floor1t one thread can reach by streaming; below it only through data still in cache)"
+    );
 }
 
 /// The pipeline's critical path on one thread: learner-proc prepares each update while the world
