@@ -132,24 +132,28 @@ impl Floor {
     }
 }
 
-/// Bytes an exact two-pass step of `m` moves ÷ the floor's bytes, when nothing stays in cache
-/// between the passes. No single pass exists: the step size needs the L1 norm of the whole new
-/// trace, so the step it sets is applied by the next pass A.
-fn two_pass_ratio(m: Method) -> f64 {
-    // Streams of parameter size: (floor, pass A, pass B without its reads of W).
-    let (floor, a, b) = match m {
-        // floor: w, z rewritten. A: reads w, z, writes w. B: rewrites z.
-        Method::ObGd => (4.0, 3.0, 2.0),
-        // floor: w, m, v rewritten. A: the same, from the recomputed gradient. B: nothing else.
-        Method::Adam => (6.0, 6.0, 0.0),
-        // floor: w, z, v rewritten. A: reads w, z, v, writes w. B: rewrites z, v.
-        _ => (6.0, 4.0, 4.0),
+/// Bytes an exact two-pass step of `m` moves ÷ the bytes `floor` moves (it reads and writes each of
+/// its arrays once), when nothing stays in cache between the passes. No single pass exists: the step
+/// size needs the L1 norm of the whole new trace, so the step it sets is applied by the next pass A.
+fn two_pass_ratio(m: Method, floor: &Floor) -> f64 {
+    // Parameter-sized streams of pass A and pass B, without pass B's reads of W.
+    let (a, b) = match m {
+        // A: reads w, z, writes w. B: rewrites z.
+        Method::ObGd => (3.0, 2.0),
+        // A: rewrites w, m, v from the recomputed gradient. B: nothing else.
+        Method::Adam => (6.0, 0.0),
+        // A: reads w, z, v, writes w. B: rewrites z, v.
+        _ => (4.0, 4.0),
     };
     let arch = Arch::paper(OBS, ACT, m.layer_norm());
     // Every pass B also reads W for Wᵀ·ga, except the first layer's (no layer below).
-    let first = (OBS * arch.hidden) as f64;
-    let p = [arch.actor_param_count(), arch.critic_param_count()].map(|n| n as f64);
-    p.iter().map(|&n| (a + b) * n + (n - first)).sum::<f64>() / p.iter().map(|&n| floor * n).sum::<f64>()
+    let first = (arch.obs_dim * arch.hidden) as f64;
+    let moved: f64 = [arch.actor_param_count(), arch.critic_param_count()]
+        .map(|n| n as f64)
+        .iter()
+        .map(|&n| (a + b) * n + (n - first))
+        .sum();
+    moved * 4.0 / (2.0 * floor.bytes() as f64)
 }
 
 fn name(m: Method, threads: usize) -> String {
@@ -274,7 +278,7 @@ fn table() {
                 median(&mut f2),
                 median(&mut r1),
                 median(&mut r2),
-                two_pass_ratio(m)
+                two_pass_ratio(m, &floor)
             );
         }
     }
