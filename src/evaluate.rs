@@ -81,6 +81,7 @@ pub fn run(run: &RunDir) -> anyhow::Result<RunSummary> {
         last_success_rate: last_success_rate(&eval_csv),
         mode: MODE.into(),
         restarts: 0,
+        provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
     summary.write(&run.dir)?;
     Ok(summary)

@@ -101,6 +101,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: "in-process".into(),
         restarts: 0,
+        provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
     summary.write(&run.dir)?;
     if interrupted {

@@ -9,6 +9,7 @@ pub mod gauge;
 pub mod in_process;
 pub mod metrics;
 pub mod pretrain;
+pub mod process;
 pub mod report;
 pub mod run_dir;
 pub mod soak;

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use streamrl::process::Process;
 use streamrl::run_dir::{Overrides, RunDir};
 use streamrl::supervisor::{self, Options, RunFailure};
 use streamrl::{bench, in_process};
@@ -43,6 +44,10 @@ enum Cmd {
         /// No progress display.
         #[arg(long)]
         quiet: bool,
+        /// Start the separate process executables in this directory (of this build) instead of
+        /// this executable's process subcommands.
+        #[arg(long, value_name = "DIR")]
+        bin_dir: Option<PathBuf>,
     },
     /// Run a sweep file: configs × scenarios × seeds, N at a time; complete runs are skipped.
     Sweep {
@@ -63,6 +68,9 @@ enum Cmd {
         /// No progress display.
         #[arg(long)]
         quiet: bool,
+        /// Start the separate process executables in this directory (of this build).
+        #[arg(long, value_name = "DIR")]
+        bin_dir: Option<PathBuf>,
     },
     /// Tables 1 and 2 (Markdown, CSV) and learning curves (PNG, SVG) of a sweep's runs.
     Report {
@@ -129,6 +137,15 @@ enum Cmd {
         #[command(subcommand)]
         what: BenchCmd,
     },
+    /// The training world of a run (started by the supervisor).
+    #[command(name = "sim-proc", hide = true)]
+    SimProc(common::process::ProcArgs),
+    /// The stream learner of a run (started by the supervisor).
+    #[command(name = "learner-proc", hide = true)]
+    LearnerProc(common::process::ProcArgs),
+    /// The evaluation process of a run (started by the supervisor).
+    #[command(name = "eval-proc", hide = true)]
+    EvalProc(common::process::ProcArgs),
 }
 
 #[derive(Subcommand)]
@@ -172,8 +189,16 @@ enum BenchCmd {
 }
 
 fn main() -> ExitCode {
+    streamrl::process::declare_host();
+    let cli = Cli::parse();
+    let command = match cli.command {
+        Cmd::SimProc(args) => return streamrl::process::run(Process::Sim, args),
+        Cmd::LearnerProc(args) => return streamrl::process::run(Process::Learner, args),
+        Cmd::EvalProc(args) => return streamrl::process::run(Process::Eval, args),
+        command => command,
+    };
     common::process::init_logging();
-    match real_main() {
+    match real_main(command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             if matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)) {
@@ -186,9 +211,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn real_main() -> anyhow::Result<()> {
-    match Cli::parse().command {
-        Cmd::Run { config, resume, seed, steps, in_process, out, spin, quiet } => {
+fn real_main(command: Cmd) -> anyhow::Result<()> {
+    match command {
+        Cmd::Run { config, resume, seed, steps, in_process, out, spin, quiet, bin_dir } => {
             let run = match (&resume, &config) {
                 (Some(dir), _) => RunDir::open(dir)?,
                 (None, Some(config)) => {
@@ -201,7 +226,7 @@ fn real_main() -> anyhow::Result<()> {
             let summary = if in_process {
                 in_process::run(&run, !quiet)?
             } else {
-                let opts = Options { spin, progress: !quiet, bin_dir: None, resume: resume.is_some() };
+                let opts = Options { spin, progress: !quiet, bin_dir, resume: resume.is_some() };
                 supervisor::run(&run, &opts)?
             };
             eprintln!(
@@ -215,7 +240,7 @@ fn real_main() -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Cmd::Sweep { sweep: path, jobs, out, rerun_changed, dry_run, quiet } => {
+        Cmd::Sweep { sweep: path, jobs, out, rerun_changed, dry_run, quiet, bin_dir } => {
             let file = streamrl::sweep::SweepFile::load(&path)?;
             let out = file.out_dir(&path, out.as_deref());
             let jobs_list = streamrl::sweep::plan(&file, &path, &out)?;
@@ -224,7 +249,7 @@ fn real_main() -> anyhow::Result<()> {
                 progress: !quiet,
                 rerun_changed,
                 dry_run,
-                bin_dir: None,
+                bin_dir,
             };
             eprintln!("streamrl: sweep {} -> {}", path.display(), out.display());
             streamrl::sweep::run(&jobs_list, &opts)?;
@@ -310,5 +335,6 @@ fn real_main() -> anyhow::Result<()> {
                 bench::ipc_peer(&namespace, bench::parse_mode(&mode)?, spin_us)
             }
         },
+        Cmd::SimProc(_) | Cmd::LearnerProc(_) | Cmd::EvalProc(_) => unreachable!("handled in main"),
     }
 }

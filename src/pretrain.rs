@@ -23,6 +23,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use common::config::{EvalConfig, PretrainConfig, ScenarioConfig};
 use common::ipc;
+use common::nn::simd::Isa;
 use common::nn::{
     Arch, init_actor, init_critic, load_tensors, log_prob, sample_gaussian, save_checkpoint, save_tensors,
 };
@@ -218,7 +219,7 @@ fn train(cfg: &PretrainConfig, opts: &Options, threads: usize) -> anyhow::Result
             "streamrl: resuming {} from iteration {} ({} steps)",
             cfg.experiment, resume.iterations, resume.global_step
         );
-        (Ppo::from_state(ppo_cfg.clone(), arch, state, threads), resume)
+        (Ppo::from_state(ppo_cfg.clone(), arch, state, threads, Isa::default_for_runs().checked()?), resume)
     } else {
         let actor = init_actor(&arch, cfg.sparsity, cfg.log_std_init, &mut rng_for(cfg.seed, Role::Init, 0));
         let critic = init_critic(&arch, cfg.sparsity, &mut rng_for(cfg.seed, Role::Init, 1));
@@ -234,7 +235,7 @@ fn train(cfg: &PretrainConfig, opts: &Options, threads: usize) -> anyhow::Result
             world_rngs: (0..n).map(|i| rng_for(cfg.seed, Role::Ppo, 1 + i as u64)).collect(),
             config: cfg.to_toml(),
         };
-        (Ppo::new(ppo_cfg.clone(), arch, actor, critic, threads), resume)
+        (Ppo::new(ppo_cfg.clone(), arch, actor, critic, threads, Isa::default_for_runs().checked()?), resume)
     };
     let wall_before = resume.wall_seconds;
     let mut worlds = Worlds {
@@ -399,7 +400,15 @@ fn finish(cfg: &PretrainConfig, ppo: &mut Ppo, resume: &Resume, last: UpdateStat
     }
     // 200 stochastic episodes on the unchanged task, from the evaluation streams of the seed.
     let eval_cfg = EvalConfig { episodes: cfg.eval_episodes, ..EvalConfig::default() };
-    let mut evaluator = Evaluator::with_arch(&cfg.task, &ScenarioConfig::default(), &eval_cfg, arch, cfg.seed, false)?;
+    let mut evaluator = Evaluator::with_arch(
+        &cfg.task,
+        &ScenarioConfig::default(),
+        &eval_cfg,
+        arch,
+        cfg.seed,
+        false,
+        Isa::default_for_runs(),
+    )?;
     let report = evaluator.evaluate(&ppo.state.actor, resume.global_step, 0)?;
     let summary = PretrainSummary {
         command: std::env::args().collect::<Vec<_>>().join(" "),

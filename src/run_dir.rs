@@ -121,6 +121,37 @@ pub struct RunSummary {
     pub mode: String,
     /// Times the supervisor restarted the pipeline from a checkpoint (`supervisor.restart`).
     pub restarts: u32,
+    /// What the run's bits depend on besides its config and seed.
+    pub provenance: Provenance,
+}
+
+/// What determines a run's numbers besides its config (docs/determinism.md): the kernels' ISA, the
+/// build, and, for the record, the CPU it ran on.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Provenance {
+    /// The learner's and evaluator's kernel ISA (`learner.isa`).
+    pub isa: common::nn::simd::Isa,
+    /// CPU model, family and model numbers of the host.
+    pub cpu: String,
+    /// Git commit of the sources, `-dirty` if they had uncommitted changes.
+    pub git_commit: String,
+    /// Hash of the sources and build settings ([`crate::process::BUILD_ID`]).
+    pub build_id: String,
+    /// The compiler.
+    pub toolchain: String,
+}
+
+impl Provenance {
+    /// This executable's, for a run of `cfg`.
+    pub fn of(cfg: &RunConfig) -> Self {
+        Self {
+            isa: cfg.learner.isa,
+            cpu: common::nn::simd::cpu_model(),
+            git_commit: crate::process::GIT_COMMIT.to_string(),
+            build_id: crate::process::BUILD_ID.to_string(),
+            toolchain: crate::process::TOOLCHAIN.to_string(),
+        }
+    }
 }
 
 impl RunSummary {

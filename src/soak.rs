@@ -30,12 +30,13 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::gauge::Gauge;
+use crate::process::Process;
 use crate::report::{FONT, register_font};
 use crate::run_dir::{Overrides, RunDir};
 use crate::supervisor::{self, Observer, Options};
 
 /// The processes sampled, in column order.
-const PROCESSES: [&str; 3] = ["sim-proc", "learner-proc", "eval-proc"];
+const PROCESSES: [&str; 3] = [Process::Sim.name(), Process::Learner.name(), Process::Eval.name()];
 
 /// Targets of a healthy soak (issue 8).
 const MAX_RSS_GROWTH: f64 = 0.05;

@@ -1,8 +1,9 @@
 //! Start, watch and stop the three processes of a run.
 //!
 //! The supervisor cleans the run's iceoryx2 namespace of any earlier killed run, opens its own
-//! subscribers (progress and eval reports), spawns sim-proc, learner-proc and eval-proc (found next to
-//! its own executable) in their own process group with logs in `<run-dir>/logs/`, and polls them every
+//! subscribers (progress and eval reports), spawns sim-proc, learner-proc and eval-proc (its own
+//! executable with the process's subcommand, or the separate executables of `--bin-dir` when they are
+//! of its own build) in their own process group with logs in `<run-dir>/logs/`, and polls them every
 //! 20 ms: a child that dies makes it stop the others, remove the namespace and fail naming the child,
 //! or, with `supervisor.restart = "on-failure"`, resume the whole pipeline from the newest checkpoint
 //! (after a backoff, up to `max_restarts` times; a diverged learner is never restarted). Ctrl-C is
@@ -26,8 +27,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::run_dir::{RunDir, RunSummary, last_success_rate};
 
-/// The three process binaries, in start order.
-pub const PROCESSES: [&str; 3] = ["eval-proc", "learner-proc", "sim-proc"];
+use crate::process::{BUILD_ID, BUILD_ID_FLAG, Process};
 
 /// How to run the processes.
 #[derive(Debug, Clone, Default)]
@@ -36,7 +36,8 @@ pub struct Options {
     pub spin: bool,
     /// Show a progress bar / progress lines.
     pub progress: bool,
-    /// Directory holding the process binaries (default: next to the current executable).
+    /// Directory holding separate process executables (`src/bin/`) to run instead of this executable's
+    /// process subcommands; they must be of this executable's build.
     pub bin_dir: Option<PathBuf>,
     /// Continue the run from its newest valid checkpoint (`streamrl run --resume`).
     pub resume: bool,
@@ -96,18 +97,61 @@ pub fn prepare_resume(dir: &Path) -> anyhow::Result<Option<u64>> {
     Ok(Some(k))
 }
 
-/// Directory of the process binaries.
-pub fn bin_dir(opts: &Options) -> anyhow::Result<PathBuf> {
-    if let Some(d) = &opts.bin_dir {
-        return Ok(d.clone());
+/// How the supervisor starts a process: its own executable with the process's subcommand, or a
+/// separate executable of the same build.
+#[derive(Debug, Clone)]
+pub enum Launcher {
+    /// `<exe> sim-proc …`: this very executable, so always of this build.
+    Subcommand(PathBuf),
+    /// `<dir>/sim-proc …`: separate executables, checked to be of this build.
+    Executables(PathBuf),
+}
+
+impl Launcher {
+    /// The launcher for `opts`, checked: a separate executable must exist and report this build's id.
+    pub fn new(opts: &Options) -> anyhow::Result<Launcher> {
+        let exe = std::env::current_exe().context("locating the streamrl executable")?;
+        let Some(dir) = &opts.bin_dir else {
+            if !crate::process::is_host() {
+                bail!("{} cannot start the process subcommands (only streamrl can); pass a bin_dir", exe.display());
+            }
+            return Ok(Launcher::Subcommand(exe));
+        };
+        for p in Process::START_ORDER {
+            let path = dir.join(p.name());
+            if !path.exists() {
+                bail!("process binary {} not found (build it: cargo build --release --bins)", path.display());
+            }
+            let out = Command::new(&path)
+                .arg(BUILD_ID_FLAG)
+                .stdin(Stdio::null())
+                .output()
+                .with_context(|| format!("asking {} for its build id", path.display()))?;
+            let id = String::from_utf8_lossy(&out.stdout).trim().to_string();
+            if !out.status.success() || id != BUILD_ID {
+                bail!(
+                    "process binary {} is of another build than {} (build id {} against {BUILD_ID}); rebuild both \
+                     from one tree (cargo build --release --bins), or leave out --bin-dir to run streamrl's own",
+                    path.display(),
+                    exe.display(),
+                    if id.is_empty() { "none".to_string() } else { id },
+                );
+            }
+        }
+        Ok(Launcher::Executables(dir.clone()))
     }
-    let exe = std::env::current_exe().context("locating the streamrl executable")?;
-    let dir = exe.parent().context("executable has no directory")?.to_path_buf();
-    // `cargo test` runs test binaries from target/<profile>/deps; the process binaries sit one level up.
-    if dir.ends_with("deps") && !dir.join("sim-proc").exists() {
-        return Ok(dir.parent().unwrap_or(&dir).to_path_buf());
+
+    /// A command that starts `p` (its arguments follow).
+    pub fn command(&self, p: Process) -> Command {
+        match self {
+            Launcher::Subcommand(exe) => {
+                let mut c = Command::new(exe);
+                c.arg(p.name());
+                c
+            }
+            Launcher::Executables(dir) => Command::new(dir.join(p.name())),
+        }
     }
-    Ok(dir)
 }
 
 struct Proc {
@@ -283,19 +327,15 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
     if removed > 0 {
         tracing::warn!("removed {removed} leftover iceoryx2 files of an earlier run of {}", run.dir.display());
     }
-    let bins = bin_dir(opts)?;
-    for name in PROCESSES {
-        let p = bins.join(name);
-        if !p.exists() {
-            bail!("process binary {} not found (build the workspace: cargo build --release)", p.display());
-        }
-    }
+    let launcher = Launcher::new(opts)?;
+    // Refuse here, not in three children: a host without the run's ISA cannot give its numbers.
+    run.cfg.learner.isa.checked().with_context(|| run.dir.join("config.toml").display().to_string())?;
     let policy = &run.cfg.supervisor;
     let mut restarts = 0u32;
     let mut resume = opts.resume;
     let result = loop {
         let from = if resume { prepare_resume(&run.dir)? } else { None };
-        match supervise(run, opts, &ns, &bins, &stop, from, observer) {
+        match supervise(run, opts, &ns, &launcher, &stop, from, observer) {
             Err(e)
                 if policy.restart == RestartPolicy::OnFailure
                     && restarts < policy.max_restarts
@@ -335,6 +375,7 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: "three-process".into(),
         restarts,
+        provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
     summary.write(&run.dir)?;
     if result.is_ok() {
@@ -351,7 +392,7 @@ fn supervise(
     run: &RunDir,
     opts: &Options,
     ns: &Namespace,
-    bins: &Path,
+    launcher: &Launcher,
     stop: &std::sync::atomic::AtomicBool,
     resume_step: Option<u64>,
     observer: &mut dyn Observer,
@@ -360,10 +401,11 @@ fn supervise(
     let status = ipc::inbox::<Status>(&node, names::STATUS, REPORT_BUFFER)?;
     let reports = ipc::inbox::<EvalReport>(&node, names::EVAL_REPORT, REPORT_BUFFER)?;
     let mut procs = Vec::new();
-    for name in PROCESSES {
+    for p in Process::START_ORDER {
+        let name = p.name();
         let log = run.dir.join("logs").join(format!("{name}.log"));
         let file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
-        let mut cmd = Command::new(bins.join(name));
+        let mut cmd = launcher.command(p);
         cmd.arg("--run-dir").arg(&run.dir).arg("--namespace").arg(&ns.id);
         if let Some(k) = resume_step {
             cmd.arg("--resume-step").arg(k.to_string());

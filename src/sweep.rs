@@ -655,12 +655,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
         }
     }
     if pending.iter().any(|&i| jobs[i].kind == JobKind::Learn) {
-        let bins = supervisor::bin_dir(&Options { bin_dir: opts.bin_dir.clone(), ..Default::default() })?;
-        for name in supervisor::PROCESSES {
-            if !bins.join(name).exists() {
-                bail!("process binary {} not found (build the workspace: cargo build --release)", name);
-            }
-        }
+        supervisor::Launcher::new(&Options { bin_dir: opts.bin_dir.clone(), ..Default::default() })?;
     }
     let mut summary = SweepSummary { total: jobs.len(), skipped: jobs.len() - pending.len(), ..Default::default() };
     let pending_jobs: Vec<&Job> = pending.iter().map(|&i| &jobs[i]).collect();

@@ -8,11 +8,10 @@ use std::time::{Duration, Instant};
 use common::ipc::Namespace;
 
 mod support;
-use support::{ensure_process_binaries, scratch, streamrl};
+use support::{pids_named, process_bin, scratch, streamrl};
 
 fn bin(name: &str) -> PathBuf {
-    ensure_process_binaries();
-    streamrl().parent().unwrap().join(name)
+    process_bin(name)
 }
 
 /// A short quadruped run: a broken leg from step 1500, evaluations every 1000 steps.
@@ -48,7 +47,6 @@ overlap = {overlap}
 }
 
 fn run_streamrl(args: &[&str]) -> Output {
-    ensure_process_binaries();
     Command::new(streamrl()).args(args).stdin(Stdio::null()).output().expect("running streamrl")
 }
 
@@ -116,6 +114,44 @@ fn three_process_and_in_process_runs_are_identical() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn separate_process_executables_of_this_build_run_and_others_are_refused() {
+    let dir = scratch("bin-dir");
+    let cfg = short_config(&dir, "apart", 2000, false, "");
+    let cfg_s = cfg.to_str().unwrap();
+    // The separate executables of this build (src/bin/) run a run like streamrl's own subcommands.
+    let bins = bin("sim-proc").parent().unwrap().to_path_buf();
+    let out = dir.join("apart");
+    let r =
+        run_streamrl(&["run", cfg_s, "--out", out.to_str().unwrap(), "--quiet", "--bin-dir", bins.to_str().unwrap()]);
+    assert!(r.status.success(), "run with --bin-dir failed: {}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(deterministic_columns(&out.join("apart/3/eval.csv")).len(), 1 + 3, "eval.csv rows");
+
+    // One executable of another build (it reports another build id): refused before anything starts,
+    // naming both executables.
+    let other = dir.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    for p in ["learner-proc", "eval-proc"] {
+        std::os::unix::fs::symlink(bin(p), other.join(p)).unwrap();
+    }
+    let stale = other.join("sim-proc");
+    std::fs::write(&stale, "#!/bin/sh\necho 0123456789abcdef\n").unwrap();
+    std::fs::set_permissions(&stale, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let out2 = dir.join("refused");
+    let r =
+        run_streamrl(&["run", cfg_s, "--out", out2.to_str().unwrap(), "--quiet", "--bin-dir", other.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "a process binary of another build was accepted");
+    assert!(
+        err.contains("another build")
+            && err.contains(stale.to_str().unwrap())
+            && err.contains(streamrl().to_str().unwrap()),
+        "the error does not name both executables: {err}"
+    );
+    assert!(!out2.join("apart/3/logs/sim-proc.log").exists(), "a process was started");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Run `cfg` three-process and in-process into `dir`; both must succeed with the same deterministic
 /// eval.csv columns and bit-identical final weights. Returns the in-process run directory.
 fn three_process_equals_in_process(dir: &Path, cfg: &Path, run: &str) -> PathBuf {
@@ -179,7 +215,6 @@ fn kill_child(victim: &str) {
     let dir = scratch(&format!("kill-{victim}"));
     let cfg = short_config(&dir, "kill", 5_000_000, false, "");
     let out = dir.join("runs");
-    ensure_process_binaries();
     let sup = Command::new(streamrl())
         .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
         .stdin(Stdio::null())
@@ -190,16 +225,13 @@ fn kill_child(victim: &str) {
     // A failing assertion must not leave a 5M-step run behind: the guard interrupts it on unwind.
     let mut sup = Interrupt(Some(sup));
     let run_dir = out.join("kill/3");
-    let victim_bin = bin(victim);
     // Wait until the stream is flowing (an evaluation after learning was written: eval.csv rows are
     // flushed one by one), then find the victim's pid.
     let t0 = Instant::now();
     let pid = loop {
         assert!(t0.elapsed() < Duration::from_secs(120), "run did not start");
         let flowing = std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() > 2).unwrap_or(false);
-        let pid = processes_mentioning(&run_dir)
-            .into_iter()
-            .find(|pid| std::fs::read_link(format!("/proc/{pid}/exe")).map(|p| p == victim_bin).unwrap_or(false));
+        let pid = pids_named(victim, &run_dir).first().map(|&p| p as u32);
         if let (true, Some(pid)) = (flowing, pid) {
             break pid;
         }
@@ -256,7 +288,6 @@ fn interrupt_is_a_clean_shutdown() {
     let dir = scratch("interrupt");
     let cfg = short_config(&dir, "int", 5_000_000, false, "");
     let out = dir.join("runs");
-    ensure_process_binaries();
     let sup = Command::new(streamrl())
         .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
         .stdin(Stdio::null())

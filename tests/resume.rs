@@ -9,7 +9,7 @@ use std::time::{Duration, Instant, SystemTime};
 use common::resume::{Part, list_steps, part_path};
 
 mod support;
-use support::{ensure_process_binaries, scratch, streamrl};
+use support::{pids_named, scratch, streamrl};
 
 /// A 6000-step quadruped run, broken leg from 1500, evaluations and checkpoints every 1000 steps.
 fn config(dir: &Path, name: &str, overlap: bool, extra: &str) -> PathBuf {
@@ -49,7 +49,6 @@ overlap = {overlap}
 }
 
 fn run(args: &[&str], env: &[(&str, &str)]) -> Output {
-    ensure_process_binaries();
     let mut cmd = Command::new(streamrl());
     cmd.args(args).stdin(Stdio::null());
     for (k, v) in env {
@@ -59,7 +58,6 @@ fn run(args: &[&str], env: &[(&str, &str)]) -> Output {
 }
 
 fn spawn(args: &[&str]) -> Child {
-    ensure_process_binaries();
     Command::new(streamrl()).args(args).stdin(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
@@ -105,15 +103,9 @@ fn assert_same_as(got: &Path, reference: &Path) {
     assert!(summary.contains("\"complete\""), "{summary}");
 }
 
-/// PID of the process binary `name` running for `run_dir`.
+/// PID of the process `name` running for `run_dir`.
 fn pid_of(name: &str, run_dir: &Path) -> Option<i32> {
-    let exe = streamrl().parent().unwrap().join(name);
-    let needle = run_dir.to_string_lossy().into_owned();
-    std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
-        let pid: i32 = e.file_name().to_string_lossy().parse().ok()?;
-        let cmd = String::from_utf8_lossy(&std::fs::read(e.path().join("cmdline")).ok()?).replace('\0', " ");
-        (cmd.contains(&needle) && std::fs::read_link(e.path().join("exe")).ok()? == exe).then_some(pid)
-    })
+    pids_named(name, run_dir).first().copied()
 }
 
 /// Wait until the run has a learner checkpoint at or after `step`.

@@ -8,11 +8,10 @@ use std::process::{Command, Output, Stdio};
 use common::ipc::Namespace;
 
 mod support;
-use support::{ensure_process_binaries, scratch, streamrl};
+use support::{scratch, streamrl};
 
 /// Run `streamrl <args>` in `cwd`; panics with its stderr unless it succeeds. Returns its stderr.
 fn streamrl_ok(cwd: &Path, args: &[&str]) -> String {
-    ensure_process_binaries();
     let out: Output =
         Command::new(streamrl()).args(args).current_dir(cwd).stdin(Stdio::null()).output().expect("running streamrl");
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::nn::simd::Isa;
+
 /// A configuration problem, with the file it came from.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -423,6 +425,12 @@ pub struct LearnerConfig {
     /// Results are bit-identical either way.
     #[serde(default = "d_threads")]
     pub threads: usize,
+    /// Instruction set of the learner's and the evaluator's kernels (`portable`, `avx2`, `avx512`).
+    /// The versions differ in the last bits (FMA, refined `1/sqrt`), so a run names its own instead of
+    /// taking the host's best: the same config and seed give the same numbers on every host that has
+    /// it, and a host that lacks it refuses the run. Default `avx2`, which every host of ours has.
+    #[serde(default = "Isa::default_for_runs")]
+    pub isa: Isa,
 }
 
 fn d_threads() -> usize {

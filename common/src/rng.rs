@@ -47,6 +47,17 @@ pub fn rng_for(seed: u64, role: Role, index: u64) -> StreamRng {
     StreamRng::new(((hi as u128) << 64) | lo as u128)
 }
 
+/// One standard-normal draw by the Box–Muller transform of two uniforms from `rng`, computed in f64
+/// with the `libm` crate's `log` and `cos` (never the system's, whose bits depend on the host's CPU:
+/// docs/determinism.md); always finite.
+pub fn standard_normal(rng: &mut StreamRng) -> f32 {
+    use rand::RngExt;
+    // u1 ∈ (0, 1] so the logarithm is finite.
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random();
+    (libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(std::f64::consts::TAU * u2)) as f32
+}
+
 /// A stream seeded from a plain u64 (for code that receives a derived seed).
 pub fn rng_from_seed(seed: u64) -> StreamRng {
     StreamRng::seed_from_u64(seed)

@@ -11,6 +11,7 @@
 use std::time::Instant;
 
 use common::config::{EvalActions, EvalConfig, RunConfig, ScenarioConfig, TaskConfig};
+use common::nn::simd::Isa;
 use common::nn::{Arch, PolicyEval, log_std_of, sample_gaussian};
 use common::rng::{Role, rng_for};
 use common::wire::{EvalReport, PROTOCOL_VERSION, WireError, snapshot_len};
@@ -31,6 +32,9 @@ pub enum EvalError {
     /// Transport failure.
     #[error(transparent)]
     Ipc(#[from] common::ipc::IpcError),
+    /// The run's kernel ISA is not supported by this CPU.
+    #[error(transparent)]
+    Isa(#[from] common::nn::simd::IsaUnsupported),
     /// Non-finite weights in a snapshot.
     #[error("snapshot at step {step}: non-finite weight at index {index}")]
     NonFinite {
@@ -65,6 +69,7 @@ impl Evaluator {
             cfg.arch(obs_dim, act_dim),
             cfg.seed,
             cfg.learner.normalize_obs,
+            cfg.learner.isa,
         )
     }
 
@@ -77,6 +82,7 @@ impl Evaluator {
         arch: Arch,
         seed: u64,
         normalize_obs: bool,
+        isa: Isa,
     ) -> Result<Self, EvalError> {
         let env = Env::new(task, scenario)?;
         if (env.obs_dim(), env.act_dim()) != (arch.obs_dim, arch.act_dim) {
@@ -88,7 +94,7 @@ impl Evaluator {
             }));
         }
         Ok(Self {
-            policy: PolicyEval::new(arch),
+            policy: PolicyEval::new(arch, isa)?,
             mean: vec![0.0; arch.act_dim],
             action: vec![0.0; arch.act_dim],
             obs_in: vec![0.0; arch.obs_dim],

@@ -44,8 +44,8 @@ impl AdamTd0 {
     pub fn begin_step(&mut self) -> AdamCoeffs {
         self.t += 1;
         let (b1, b2) = (self.beta1 as f64, self.beta2 as f64);
-        let bc1 = 1.0 - b1.powf(self.t as f64);
-        let bc2 = 1.0 - b2.powf(self.t as f64);
+        let bc1 = 1.0 - libm::pow(b1, self.t as f64);
+        let bc2 = 1.0 - libm::pow(b2, self.t as f64);
         AdamCoeffs {
             one_minus_beta1: (1.0 - b1) as f32,
             beta2: self.beta2,

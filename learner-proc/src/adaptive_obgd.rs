@@ -33,7 +33,7 @@ impl AdaptiveObGd {
     pub fn begin_step(&mut self, delta: f32) -> AdaptiveCoeffs {
         self.counter += 1;
         let b2 = self.beta2 as f64;
-        let bias_correction = 1.0 - b2.powf(self.counter as f64);
+        let bias_correction = 1.0 - libm::pow(b2, self.counter as f64);
         AdaptiveCoeffs {
             gl: self.base.trace_decay(),
             delta,

@@ -87,4 +87,7 @@ pub enum LearnerError {
     /// The second thread could not be started.
     #[error("cannot start the learner's second thread: {0}")]
     Thread(std::io::Error),
+    /// The config's kernel ISA is not supported by this CPU.
+    #[error(transparent)]
+    Isa(#[from] common::nn::simd::IsaUnsupported),
 }

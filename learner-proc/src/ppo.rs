@@ -184,8 +184,10 @@ pub struct Ppo {
 }
 
 impl Ppo {
-    /// PPO on `actor`/`critic` weights (fresh Adam state). `threads = 0` uses every rayon thread.
-    pub fn new(cfg: PpoConfig, arch: Arch, actor: Vec<f32>, critic: Vec<f32>, threads: usize) -> Self {
+    /// PPO on `actor`/`critic` weights (fresh Adam state) with the kernels of `isa` (supported by this
+    /// CPU). `threads = 0` uses every rayon thread.
+    pub fn new(cfg: PpoConfig, arch: Arch, actor: Vec<f32>, critic: Vec<f32>, threads: usize, isa: Isa) -> Self {
+        assert!(isa.is_supported(), "{isa:?} is not supported by this CPU");
         let actor_layout = Layout::new(&arch, Net::Actor);
         let critic_layout = Layout::new(&arch, Net::Critic);
         assert_eq!(actor.len(), actor_layout.len, "actor parameter count");
@@ -206,7 +208,7 @@ impl Ppo {
             state,
             actor_layout,
             critic_layout,
-            isa: Isa::detect(),
+            isa,
             par: if threads == 1 { Par::Seq } else { Par::rayon(threads) },
             actor_acts: BatchActs::default(),
             critic_acts: BatchActs::default(),
@@ -221,8 +223,8 @@ impl Ppo {
     }
 
     /// PPO continuing from a saved `state` (weights, Adam moments, counters).
-    pub fn from_state(cfg: PpoConfig, arch: Arch, state: PpoState, threads: usize) -> Self {
-        let mut p = Self::new(cfg, arch, state.actor.clone(), state.critic.clone(), threads);
+    pub fn from_state(cfg: PpoConfig, arch: Arch, state: PpoState, threads: usize, isa: Isa) -> Self {
+        let mut p = Self::new(cfg, arch, state.actor.clone(), state.critic.clone(), threads, isa);
         assert_eq!(state.adam_actor.m.len(), p.state.actor.len(), "Adam state length");
         assert_eq!(state.adam_critic.m.len(), p.state.critic.len(), "Adam state length");
         p.state = state;
@@ -295,7 +297,7 @@ impl Ppo {
                     let a = &r.actions[i * act_dim..(i + 1) * act_dim];
                     let lp = log_prob(&means[k * act_dim..(k + 1) * act_dim], &log_std, a) as f32;
                     logratio[k] = lp - r.logprobs[i];
-                    let ratio = logratio[k].exp();
+                    let ratio = libm::expf(logratio[k]);
                     kl += ((ratio - 1.0) - logratio[k]) as f64;
                     clipped += ((ratio - 1.0).abs() > cfg.clip_coef) as usize;
                 }
@@ -320,11 +322,11 @@ impl Ppo {
                 self.g_mean.clear();
                 self.g_mean.resize(mb * act_dim, 0.0);
                 let mut g_log_std = vec![0.0f32; act_dim];
-                let inv_var: Vec<f32> = log_std.iter().map(|&l| (-2.0 * l).exp()).collect();
+                let inv_var: Vec<f32> = log_std.iter().map(|&l| libm::expf(-2.0 * l)).collect();
                 let (lo, hi) = (1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef);
                 let mut pg = 0.0f64;
                 for (k, &i) in idx.iter().enumerate() {
-                    let ratio = logratio[k].exp();
+                    let ratio = libm::expf(logratio[k]);
                     let (s1, s2) = (-a_mb[k] * ratio, -a_mb[k] * ratio.clamp(lo, hi));
                     pg += s1.max(s2) as f64;
                     let d_ratio = if s1 >= s2 || (lo..=hi).contains(&ratio) { -a_mb[k] } else { 0.0 };

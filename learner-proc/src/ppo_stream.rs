@@ -65,7 +65,7 @@ impl PpoStream {
         Ok(Self {
             method: cfg.method,
             seed,
-            ppo: Ppo::new(ppo_cfg, arch, actor, critic, 1),
+            ppo: Ppo::new(ppo_cfg, arch, actor, critic, 1, cfg.isa.checked()?),
             rollout,
             rng: rng_for(seed, Role::Learner, 0),
             shuffle_rng: rng_for(seed, Role::Ppo, 0),

@@ -168,9 +168,9 @@ pub fn initial_weights(cfg: &LearnerConfig, arch: &Arch, seed: u64) -> Result<(V
 impl StreamLearner {
     /// A learner for `cfg` on networks of `arch`: loads `cfg.pretrained` if set (a checkpoint without a
     /// critic gets a fresh one), else sparse-initialises both networks from `Role::Init` streams 0
-    /// (actor) and 1 (critic). Runs the best ISA of this CPU.
+    /// (actor) and 1 (critic). Runs the config's ISA (`learner.isa`), an error if this CPU lacks it.
     pub fn new(cfg: &LearnerConfig, arch: Arch, seed: u64) -> Result<Self, LearnerError> {
-        Self::with_isa(cfg, arch, seed, Isa::detect())
+        Self::with_isa(cfg, arch, seed, cfg.isa.checked()?)
     }
 
     /// As [`Self::new`] on a given (supported) ISA.
@@ -181,9 +181,7 @@ impl StreamLearner {
                 arch.hidden_layers, arch.hidden, cfg.hidden_layers, cfg.hidden
             )));
         }
-        if !isa.is_supported() {
-            return Err(LearnerError::Arch(format!("{isa:?} is not supported by this CPU")));
-        }
+        let isa = isa.checked()?;
         let method = cfg.method;
         if method == Method::AdaptiveObGdCbp && arch.layer_norm {
             return Err(LearnerError::Arch(

@@ -115,7 +115,7 @@ fn learner_samples_exactly_as_the_evaluator() {
         let (mut cfg, arch) = small(m, 7, 3, 24, 3, m.layer_norm());
         cfg.threads = 2;
         let mut l = StreamLearner::new(&cfg, arch, 4).unwrap();
-        let mut eval = PolicyEval::new(arch);
+        let mut eval = PolicyEval::new(arch, cfg.isa).unwrap();
         let mut rng = rng_for(4, Role::Learner, 0); // the learner's stream
         let stream = RandomStream::new(&arch, 50, 10, 1.0, 5);
         let (mut a, mut b) = (vec![0.0; 3], vec![0.0; 3]);

@@ -6,6 +6,7 @@
 mod support;
 
 use common::config::{LearnerConfig, Method, PpoConfig};
+use common::nn::simd::Isa;
 use common::nn::{Arch, PolicyEval, load_checkpoint, log_prob, sample_gaussian};
 use common::rng::{Role, rng_for};
 use learner_proc::Transition;
@@ -24,7 +25,7 @@ fn train_vectorised(cfg: PpoConfig, iterations: usize) -> f64 {
     let arch = arch();
     let actor = common::nn::init_actor(&arch, 0.5, -0.5, &mut rng_for(1, Role::Init, 0));
     let critic = common::nn::init_critic(&arch, 0.5, &mut rng_for(1, Role::Init, 1));
-    let mut ppo = Ppo::new(cfg.clone(), arch, actor, critic, 1);
+    let mut ppo = Ppo::new(cfg.clone(), arch, actor, critic, 1, Isa::detect());
     let mut envs: Vec<PointMass> = (0..ENVS).map(|i| PointMass::new(100 + i as u64)).collect();
     let mut obs: Vec<f32> = envs.iter_mut().flat_map(|e| e.reset()).collect();
     let mut rng = rng_for(1, Role::Learner, 0);
@@ -137,7 +138,7 @@ fn ppo_fed_one_transition_at_a_time_learns() {
     let ck = load_checkpoint(&path, &arch).unwrap();
     assert_eq!(ck.actor, l.actor_params());
     assert_eq!(ck.critic.as_deref(), Some(l.critic_params()));
-    let mut eval = PolicyEval::new(arch);
+    let mut eval = PolicyEval::with_isa(arch, Isa::detect());
     let obs = [0.3f32, -0.2, 0.1, 0.4];
     let m_loaded = eval.mean(&ck.actor, &obs).to_vec();
     let m_live = eval.mean(l.actor_params(), &obs).to_vec();

@@ -1,29 +1,40 @@
 //! Helpers shared by the end-to-end tests that spawn the real binaries.
+#![allow(dead_code)] // each test file uses some of these
 
-use std::path::PathBuf;
-use std::process::Command;
-use std::sync::Once;
+use std::path::{Path, PathBuf};
 
 /// The `streamrl` binary under test.
 pub fn streamrl() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_streamrl"))
 }
 
-/// The process binaries live next to `streamrl`. `cargo test` builds them only as test harnesses, so
-/// build (or bring up to date) the real executables once per test run; a no-op when they are current.
-pub fn ensure_process_binaries() {
-    static BUILD: Once = Once::new();
-    BUILD.call_once(|| {
-        let dir = streamrl().parent().unwrap().to_path_buf();
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-p", "sim-proc", "-p", "learner-proc", "-p", "eval-proc", "--bins"]);
-        cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
-        if dir.ends_with("release") {
-            cmd.arg("--release");
+/// The separate executable of the process `name` (`src/bin/`; the supervisor runs `streamrl <name>`).
+pub fn process_bin(name: &str) -> PathBuf {
+    PathBuf::from(match name {
+        "sim-proc" => env!("CARGO_BIN_EXE_sim-proc"),
+        "learner-proc" => env!("CARGO_BIN_EXE_learner-proc"),
+        "eval-proc" => env!("CARGO_BIN_EXE_eval-proc"),
+        _ => panic!("no process {name}"),
+    })
+}
+
+/// PIDs of the processes named `name` (`/proc/<pid>/comm`, what `ps` and `pgrep -x` show) whose command
+/// line mentions `needle` (the supervisor passes `--run-dir <dir>`).
+pub fn pids_named(name: &str, needle: &Path) -> Vec<i32> {
+    let needle = needle.to_string_lossy().into_owned();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let (Ok(comm), Ok(cmd)) =
+            (std::fs::read_to_string(e.path().join("comm")), std::fs::read(e.path().join("cmdline")))
+        else {
+            continue;
+        };
+        if comm.trim_end() == name && String::from_utf8_lossy(&cmd).replace('\0', " ").contains(&needle) {
+            out.push(pid);
         }
-        let status = cmd.status().expect("running cargo build");
-        assert!(status.success(), "building the process binaries failed");
-    });
+    }
+    out
 }
 
 /// A fresh scratch directory for one test.

@@ -1,25 +1,22 @@
 //! The Gaussian policy head (spec §2.4): `π(·|s) = N(μ(s), diag(exp(actor_logstd))²)` with a
 //! state-independent, trained log-std; log-probability and entropy summed over action dimensions.
 
-use rand::RngExt;
-use rand_distr::StandardNormal;
-
 use super::arch::{Arch, Net};
 use super::mlp::{Activations, Layout, forward};
-use super::simd::{FlushDenormals, Isa};
-use crate::rng::StreamRng;
+use super::simd::{FlushDenormals, Isa, IsaUnsupported};
+use crate::rng::{StreamRng, standard_normal};
 
 /// `0.5·ln(2π)`.
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
-/// Sample `out = mean + exp(log_std)·ε`, `ε ~ N(0, 1)` drawn in index order (rand_distr
-/// `StandardNormal`). Learner and evaluator both sample through this function, so the same stream
-/// gives the same actions. The action is not clipped (the simulator clips its copy, spec §1.4).
+/// Sample `out = mean + exp(log_std)·ε`, `ε ~ N(0, 1)` drawn in index order ([`standard_normal`]).
+/// Learner and evaluator both sample through this function, so the same stream gives the same
+/// actions. The action is not clipped (the simulator clips its copy, spec §1.4).
 pub fn sample_gaussian(mean: &[f32], log_std: &[f32], rng: &mut StreamRng, out: &mut [f32]) {
     assert!(mean.len() == log_std.len() && out.len() == mean.len(), "sample_gaussian: lengths");
     for i in 0..mean.len() {
-        let eps: f32 = rng.sample(StandardNormal);
-        out[i] = mean[i] + log_std[i].exp() * eps;
+        let eps = standard_normal(rng);
+        out[i] = mean[i] + libm::expf(log_std[i]) * eps;
     }
 }
 
@@ -28,7 +25,7 @@ pub fn log_prob(mean: &[f32], log_std: &[f32], action: &[f32]) -> f64 {
     (0..mean.len())
         .map(|i| {
             let (ls, d) = (log_std[i] as f64, action[i] as f64 - mean[i] as f64);
-            -0.5 * d * d * (-2.0 * ls).exp() - ls - HALF_LN_2PI
+            -0.5 * d * d * libm::exp(-2.0 * ls) - ls - HALF_LN_2PI
         })
         .sum()
 }
@@ -41,7 +38,7 @@ pub fn entropy(log_std: &[f32]) -> f64 {
 /// Gradient of [`log_prob`]: `∂/∂μ_i = (a_i − μ_i)/σ_i²`, `∂/∂log σ_i = (a_i − μ_i)²/σ_i² − 1`.
 pub fn log_prob_grad(mean: &[f32], log_std: &[f32], action: &[f32], g_mean: &mut [f32], g_log_std: &mut [f32]) {
     for i in 0..mean.len() {
-        let inv_var = (-2.0 * log_std[i]).exp();
+        let inv_var = libm::expf(-2.0 * log_std[i]);
         let d = action[i] - mean[i];
         g_mean[i] = d * inv_var;
         g_log_std[i] = d * d * inv_var - 1.0;
@@ -65,12 +62,13 @@ pub struct PolicyEval {
 }
 
 impl PolicyEval {
-    /// An evaluator for actors of `arch`, on the best ISA of this CPU ([`Isa::detect`]).
-    pub fn new(arch: Arch) -> Self {
-        Self::with_isa(arch, Isa::detect())
+    /// An evaluator for actors of `arch` running `isa` (the run's `learner.isa`, as the learner does),
+    /// an error if this CPU lacks it.
+    pub fn new(arch: Arch, isa: Isa) -> Result<Self, IsaUnsupported> {
+        Ok(Self::with_isa(arch, isa.checked()?))
     }
 
-    /// An evaluator running the given (supported) ISA.
+    /// An evaluator running the given ISA, which this CPU must support.
     pub fn with_isa(arch: Arch, isa: Isa) -> Self {
         assert!(isa.is_supported(), "{isa:?} is not supported by this CPU");
         let layout = Layout::new(&arch, Net::Actor);

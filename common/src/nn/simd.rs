@@ -12,8 +12,10 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Which compiled version of the kernels runs.
+/// Which compiled version of the kernels runs. A run names it in its config (`learner.isa`), so that
+/// its numbers do not depend on the host's CPU: the versions differ in the last bits by design.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Isa {
     /// Baseline code (SSE2 on x86-64, whatever the target has elsewhere); exact `1/sqrt`, no FMA.
     Portable,
@@ -30,23 +32,54 @@ pub const AVX2: u8 = 1;
 /// Rank of [`Isa::Avx512`].
 pub const AVX512: u8 = 2;
 
+/// A run asked for an ISA this CPU lacks.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error(
+    "the kernels' instruction set {} (learner.isa) is not supported by this CPU ({}); it supports {} at best: \
+     set learner.isa to that or lower (results then differ in the last bits from runs made with {})",
+    .wanted.name(), .cpu, .best.name(), .wanted.name()
+)]
+pub struct IsaUnsupported {
+    /// What the run asked for.
+    pub wanted: Isa,
+    /// The best this CPU can run.
+    pub best: Isa,
+    /// The CPU's model name.
+    pub cpu: String,
+}
+
 impl Isa {
-    /// The best ISA this CPU supports, unless the environment variable `STREAMRL_ISA` (`portable`,
-    /// `avx2`, `avx512`) asks for a lower one — for reproducing another machine's numbers. Detected once.
-    pub fn detect() -> Isa {
-        static DETECTED: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
-        *DETECTED.get_or_init(|| {
-            let best = Self::best_supported();
-            match std::env::var("STREAMRL_ISA").ok().as_deref() {
-                Some("portable") => Isa::Portable,
-                Some("avx2") if best.level() >= AVX2 => Isa::Avx2,
-                Some("avx512") if best.level() >= AVX512 => Isa::Avx512,
-                _ => best,
-            }
-        })
+    /// What runs use unless their config says otherwise: the best level every host of this project
+    /// has (x86-64 hosts with AVX2 and FMA); the portable code elsewhere.
+    pub const fn default_for_runs() -> Isa {
+        if cfg!(target_arch = "x86_64") { Isa::Avx2 } else { Isa::Portable }
     }
 
-    /// The best ISA the CPU supports, ignoring `STREAMRL_ISA`.
+    /// The config name (`portable`, `avx2`, `avx512`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Isa::Portable => "portable",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512",
+        }
+    }
+
+    /// `self` if this CPU can run it, else an error naming the config key and the CPU.
+    pub fn checked(self) -> Result<Isa, IsaUnsupported> {
+        if self.is_supported() {
+            Ok(self)
+        } else {
+            Err(IsaUnsupported { wanted: self, best: Self::best_supported(), cpu: cpu_model() })
+        }
+    }
+
+    /// The best ISA this CPU supports: for benchmarks and kernel tests, never for a run's numbers.
+    pub fn detect() -> Isa {
+        static DETECTED: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *DETECTED.get_or_init(Self::best_supported)
+    }
+
+    /// The best ISA the CPU supports.
     pub fn best_supported() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
@@ -77,6 +110,23 @@ impl Isa {
             Isa::Avx2 => AVX2,
             Isa::Avx512 => AVX512,
         }
+    }
+}
+
+/// The CPU's model name with its family and model numbers (`/proc/cpuinfo`), e.g. `AMD EPYC (family
+/// 25, model 1)`; `unknown` where that file is missing.
+pub fn cpu_model() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let field = |key: &str| {
+        info.lines()
+            .find(|l| l.split(':').next().is_some_and(|k| k.trim() == key))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_string())
+    };
+    match (field("model name"), field("cpu family"), field("model")) {
+        (Some(name), Some(family), Some(model)) => format!("{name} (family {family}, model {model})"),
+        (Some(name), _, _) => name,
+        _ => "unknown".to_string(),
     }
 }
 

@@ -200,7 +200,7 @@ impl Robot {
                 if rel.w < 0.0 {
                     rel = -rel;
                 }
-                2.0 * rel.x.atan2(rel.w)
+                2.0 * libm::atan2f(rel.x, rel.w)
             }
         }
     }

@@ -8,10 +8,7 @@ pub use push_cube::PushCube;
 pub use quadruped_reach::QuadrupedReach;
 pub use transport_box::TransportBox;
 
-use rand::RngExt;
 use rapier3d::prelude::*;
-
-use common::rng::StreamRng;
 
 use crate::error::SimError;
 use crate::world::{PhysicsState, World};
@@ -70,15 +67,6 @@ pub enum Task {
 pub fn pose_to_obs(pose: &Pose) -> [f32; 7] {
     let (p, q) = (pose.translation, pose.rotation);
     [p.x, p.y, p.z, q.w, q.x, q.y, q.z]
-}
-
-/// One standard-normal draw by the Box–Muller transform of two uniforms from `rng` (ManiSkill draws its
-/// qpos noise from a normal, `tasks.md` §3.5). Computed in f64; always finite.
-pub fn standard_normal(rng: &mut StreamRng) -> f32 {
-    // u1 ∈ (0, 1] so the logarithm is finite.
-    let u1 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random();
-    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
 }
 
 /// Speeds (m/s or rad/s) beyond which a manipulation world is no longer the physics we simulate but a

@@ -9,7 +9,10 @@ use std::path::Path;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
-use super::{EpisodeState, MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs, standard_normal};
+use common::rng::standard_normal;
+use libm::tanhf as tanh;
+
+use super::{EpisodeState, MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs};
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
@@ -226,10 +229,10 @@ impl RewardTerms {
         if self.success {
             return MAX_REWARD;
         }
-        let mut reward = 1.0 - (5.0 * self.push_distance).tanh();
+        let mut reward = 1.0 - tanh(5.0 * self.push_distance);
         if self.push_distance < REACHED_DISTANCE {
-            let place = 1.0 - (5.0 * self.goal_distance).tanh();
-            reward += place + place * (1.0 - (5.0 * self.z_deviation).tanh());
+            let place = 1.0 - tanh(5.0 * self.goal_distance);
+            reward += place + place * (1.0 - tanh(5.0 * self.z_deviation));
         }
         reward
     }

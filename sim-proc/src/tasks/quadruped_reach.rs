@@ -109,7 +109,7 @@ impl RewardTerms {
         if self.fail {
             return 0.0;
         }
-        let reach = 1.0 - self.distance.tanh();
+        let reach = 1.0 - libm::tanhf(self.distance);
         let [wx, wy] = self.angvel_xy;
         let penalty = -2.0 * self.vel_z * self.vel_z
             - 0.05 * (wx * wx + wy * wy)

@@ -6,6 +6,7 @@
 
 use std::path::Path;
 
+use libm::tanhf as tanh;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
@@ -252,19 +253,19 @@ impl RewardTerms {
     pub fn dense(&self) -> f32 {
         let q0 = self.torso_yaw;
         let (q3, q4) = (self.left_shoulder_roll, self.right_shoulder_roll);
-        let mut r = 1.0 - (q0 + 1.4).abs().tanh();
+        let mut r = 1.0 - tanh((q0 + 1.4).abs());
         if self.facing_start_table() {
             r = 1.0
-                + (1.0 - q3.abs().tanh()) / 4.0
-                + (1.0 - q4.abs().tanh()) / 4.0
-                + (1.0 - (3.0 * self.right_grasp_distance).tanh()) / 4.0
-                + (1.0 - (3.0 * self.left_grasp_distance).tanh()) / 4.0;
+                + (1.0 - tanh(q3.abs())) / 4.0
+                + (1.0 - tanh(q4.abs())) / 4.0
+                + (1.0 - tanh(3.0 * self.right_grasp_distance)) / 4.0
+                + (1.0 - tanh(3.0 * self.left_grasp_distance)) / 4.0;
         }
         if self.grasped {
-            r = 2.0 + 1.0 - ((q0 - 1.4).abs() / 5.0).tanh();
+            r = 2.0 + 1.0 - tanh((q0 - 1.4).abs() / 5.0);
         }
         if self.at_table_xy {
-            r = 3.0 + (1.0 - (q3 - 1.25).abs().tanh()) / 2.0 + (1.0 - (q4 + 1.25).abs().tanh()) / 2.0;
+            r = 3.0 + (1.0 - tanh((q3 - 1.25).abs())) / 2.0 + (1.0 - tanh((q4 + 1.25).abs())) / 2.0;
         }
         if self.success() {
             r = MAX_REWARD;

@@ -5,26 +5,15 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
-use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, Qos, REPORT_BUFFER, SnapshotInbox, names};
-use common::process::{EXIT_INTERRUPTED, ProcArgs, init_logging};
+use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::{EvalCsv, Latency, read_eval_rows};
 use common::wire::{EvalReport, WireError};
 use eval_proc::Evaluator;
 
-fn main() -> ExitCode {
-    init_logging();
-    match run(ProcArgs::parse()) {
-        Ok(code) => code,
-        Err(e) => {
-            tracing::error!("eval-proc: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
+/// The process's main loop; its exit code.
+pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
     let stop = ipc::termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;

@@ -7,34 +7,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, LearnerPorts, Qos};
-use common::process::{EXIT_DIVERGED, EXIT_INTERRUPTED, ProcArgs, init_logging};
+use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::{Latency, StreamTiming};
 use common::resume::{self, Part};
 use common::wire::{Action, PROTOCOL_VERSION, Status, snapshot_len};
 use learner_proc::stream::{LearnerCheckpoint, LearnerStream, StreamError};
 
-fn main() -> ExitCode {
-    init_logging();
-    match run(ProcArgs::parse()) {
-        Ok(code) => code,
-        Err(e) => {
-            tracing::error!("learner-proc: {e:#}");
-            if let Some(StreamError::Diverged { .. }) = e.downcast_ref::<StreamError>() {
-                // Nothing non-finite was sent or saved; the newest checkpoint on disk is the last good one.
-                tracing::error!(
-                    "learner-proc: diverged; resume from the last good checkpoint with `streamrl run --resume`"
-                );
-                return ExitCode::from(EXIT_DIVERGED);
-            }
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
+/// The process's main loop; its exit code.
+pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
     let stop = ipc::termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;

@@ -5,27 +5,16 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use clap::Parser;
 use common::config::RunConfig;
 use common::ipc::{self, STREAM_BUFFER, names};
-use common::process::{EXIT_INTERRUPTED, ProcArgs, init_logging};
+use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::EpisodesCsv;
 use common::resume;
 use common::wire::{Action, Step};
 use sim_proc::stream::{Advance, SimCheckpoint, TrainingWorld};
 
-fn main() -> ExitCode {
-    init_logging();
-    match run(ProcArgs::parse()) {
-        Ok(code) => code,
-        Err(e) => {
-            tracing::error!("sim-proc: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
+/// The process's main loop; its exit code.
+pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
     let stop = ipc::termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
