@@ -20,6 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use common::config::RestartPolicy;
 use common::ipc::{self, Namespace, REPORT_BUFFER, names};
+use common::liveness::Liveness;
 use common::process::{EXIT_DIVERGED, EXIT_INTERRUPTED};
 use common::records::StreamTiming;
 use common::wire::{EvalReport, Phase, Status};
@@ -60,6 +61,26 @@ pub enum RunFailure {
         /// The log's last lines.
         tail: String,
     },
+    /// A process's progress count stood still for `supervisor.stall_timeout` (stopped, hung or
+    /// deadlocked); it was killed and the others stopped.
+    #[error(
+        "{name} stalled: no progress for {seconds:.1} s while {doing} (step {step}); it was killed and the \
+         other processes were stopped. Last lines of {log}:\n{tail}"
+    )]
+    Stalled {
+        /// Process name.
+        name: &'static str,
+        /// Seconds without progress when it was declared stalled.
+        seconds: f64,
+        /// What it last said it was doing.
+        doing: &'static str,
+        /// At which step.
+        step: u64,
+        /// Its log file.
+        log: String,
+        /// The log's last lines.
+        tail: String,
+    },
     /// Ctrl-C / SIGTERM.
     #[error("interrupted; all processes stopped and results flushed")]
     Interrupted,
@@ -68,7 +89,13 @@ pub enum RunFailure {
 impl RunFailure {
     /// Whether the restart policy may restart after this failure.
     fn restartable(&self) -> bool {
-        matches!(self, RunFailure::ChildDied { name, code, .. } if !(*name == "learner-proc" && *code == Some(EXIT_DIVERGED as i32)))
+        match self {
+            RunFailure::ChildDied { name, code, .. } => {
+                !(*name == "learner-proc" && *code == Some(EXIT_DIVERGED as i32))
+            }
+            RunFailure::Stalled { .. } => true,
+            RunFailure::Interrupted => false,
+        }
     }
 }
 
@@ -96,6 +123,9 @@ pub fn prepare_resume(dir: &Path) -> anyhow::Result<Option<u64>> {
     eprintln!("streamrl: resuming {} from step {k} ({evals} evaluations, {episodes} episodes kept)", dir.display());
     Ok(Some(k))
 }
+
+/// The least time a process gets to start (load its config, build its world) before it must beat.
+const STARTUP_ALLOWANCE: Duration = Duration::from_secs(60);
 
 /// How the supervisor starts a process: its own executable with the process's subcommand, or a
 /// separate executable of the same build.
@@ -155,6 +185,7 @@ impl Launcher {
 }
 
 struct Proc {
+    process: Process,
     name: &'static str,
     child: Child,
     log: PathBuf,
@@ -400,6 +431,8 @@ fn supervise(
     let node = ns.node("supervisor")?;
     let status = ipc::inbox::<Status>(&node, names::STATUS, REPORT_BUFFER)?;
     let reports = ipc::inbox::<EvalReport>(&node, names::EVAL_REPORT, REPORT_BUFFER)?;
+    // Created before the processes start, so none can miss it; reset for every attempt.
+    let liveness = Liveness::create(ns).with_context(|| format!("creating {}", Liveness::path(ns).display()))?;
     let mut procs = Vec::new();
     for p in Process::START_ORDER {
         let name = p.name();
@@ -421,8 +454,10 @@ fn supervise(
                 return Err(e).with_context(|| format!("starting {name}"));
             }
         };
-        procs.push(Proc { name, child, log, exit: None });
+        procs.push(Proc { process: p, name, child, log, exit: None });
     }
+    let stall_after = Duration::from_secs_f64(run.cfg.supervisor.stall_timeout);
+    let mut moved: Vec<(u64, Instant)> = procs.iter().map(|_| (0, Instant::now())).collect();
     let mut progress = Progress::new(run.cfg.steps, opts.progress, &run.cfg.experiment);
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -437,6 +472,34 @@ fn supervise(
         while let Some(r) = reports.try_receive()? {
             progress.eval(&r);
             observer.eval(&r);
+        }
+        if !stall_after.is_zero() {
+            for (i, p) in procs.iter().enumerate().filter(|(_, p)| p.exit.is_none()) {
+                let beat = liveness.read(p.process.slot());
+                // Before its first beat a process loads its config and builds its world or networks,
+                // which on a loaded machine can take longer than a stall deadline meant for steps.
+                let deadline = if beat.beats == 0 { stall_after.max(STARTUP_ALLOWANCE) } else { stall_after };
+                if beat.beats != moved[i].0 {
+                    moved[i] = (beat.beats, Instant::now());
+                } else if moved[i].1.elapsed() > deadline {
+                    // A stopped process handles no SIGTERM: kill it, then stop the others cleanly.
+                    let seconds = moved[i].1.elapsed().as_secs_f64();
+                    signal(p, libc::SIGKILL);
+                    stop_all(&mut procs, Duration::from_secs(3));
+                    progress.finish();
+                    let p = &procs[i];
+                    tracing::error!("{} stalled while {} at step {}", p.name, beat.activity.describe(), beat.step);
+                    return Err(RunFailure::Stalled {
+                        name: p.name,
+                        seconds,
+                        doing: beat.activity.describe(),
+                        step: beat.step,
+                        log: p.log.display().to_string(),
+                        tail: tail(&p.log, 8),
+                    }
+                    .into());
+                }
+            }
         }
         let live: Vec<(&'static str, u32)> =
             procs.iter().filter(|p| p.exit.is_none()).map(|p| (p.name, p.child.id())).collect();

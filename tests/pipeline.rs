@@ -152,6 +152,30 @@ fn separate_process_executables_of_this_build_run_and_others_are_refused() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn a_kernel_isa_this_cpu_lacks_is_refused_before_start() {
+    let Some(missing) =
+        [common::nn::simd::Isa::Avx512, common::nn::simd::Isa::Avx2].into_iter().find(|isa| !isa.is_supported())
+    else {
+        eprintln!("this CPU runs every ISA; nothing to refuse");
+        return;
+    };
+    let dir = scratch("isa");
+    let cfg = short_config(&dir, "isa", 2000, false, &format!("isa = \"{}\"", missing.name()));
+    // The extra line lands after [learner]'s method, inside [learner].
+    for extra in [&[][..], &["--in-process"][..]] {
+        let out = dir.join(format!("runs{}", extra.len()));
+        let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"];
+        args.extend_from_slice(extra);
+        let r = run_streamrl(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "a run with learner.isa = {} started on a CPU without it", missing.name());
+        assert!(err.contains("learner.isa") && err.contains(missing.name()), "{extra:?}: {err}");
+        assert!(!out.join("isa/3/logs/learner-proc.log").exists(), "a process was started");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Run `cfg` three-process and in-process into `dir`; both must succeed with the same deterministic
 /// eval.csv columns and bit-identical final weights. Returns the in-process run directory.
 fn three_process_equals_in_process(dir: &Path, cfg: &Path, run: &str) -> PathBuf {

@@ -1123,6 +1123,15 @@ pub struct SupervisorConfig {
     /// Wait before the first restart, ms; doubled for each further one.
     #[serde(default = "d_backoff_ms")]
     pub backoff_ms: u64,
+    /// Seconds a process's progress count may stand still before the supervisor declares it stalled
+    /// (stopped, hung or deadlocked), stops the run and, with `restart = "on-failure"`, resumes it
+    /// from the newest checkpoint; 0 never. Waits for a peer, PPO updates, evaluations and checkpoints
+    /// all count progress as they go, so only a process that does nothing at all stands still.
+    #[serde(default = "d_stall_timeout")]
+    pub stall_timeout: f64,
+}
+fn d_stall_timeout() -> f64 {
+    10.0
 }
 fn d_restart() -> RestartPolicy {
     RestartPolicy::Never
@@ -1135,7 +1144,12 @@ fn d_backoff_ms() -> u64 {
 }
 impl Default for SupervisorConfig {
     fn default() -> Self {
-        Self { restart: d_restart(), max_restarts: d_max_restarts(), backoff_ms: d_backoff_ms() }
+        Self {
+            restart: d_restart(),
+            max_restarts: d_max_restarts(),
+            backoff_ms: d_backoff_ms(),
+            stall_timeout: d_stall_timeout(),
+        }
     }
 }
 
@@ -1264,6 +1278,13 @@ impl RunConfig {
             return Err(bad(
                 "supervisor.backoff_ms",
                 format!("expected at most 600000 ms, got {}", self.supervisor.backoff_ms),
+            ));
+        }
+        let stall = self.supervisor.stall_timeout;
+        if !(stall == 0.0 || (1.0..=86_400.0).contains(&stall)) {
+            return Err(bad(
+                "supervisor.stall_timeout",
+                format!("expected 0 (never) or 1 to 86400 seconds, got {stall}"),
             ));
         }
         for (i, p) in self.scenario.perturbations.iter().enumerate() {

@@ -159,6 +159,10 @@ impl Namespace {
             }
         }
         walk(&self.root_dir(), &mut out);
+        let live = crate::liveness::Liveness::path(self);
+        if live.exists() {
+            out.push(live);
+        }
         out
     }
 
@@ -409,7 +413,9 @@ fn wait_until(
     stop: &AtomicBool,
 ) -> Result<(), IpcError> {
     let t0 = Instant::now();
+    crate::liveness::doing(crate::liveness::Activity::WaitingForPeer, 0);
     while !ready() {
+        crate::liveness::beat();
         if stop.load(Ordering::Relaxed) {
             return Err(IpcError::Interrupted);
         }
@@ -504,6 +510,7 @@ fn wait_for<S>(
     let t0 = Instant::now();
     let mut spins = 0u32;
     loop {
+        crate::liveness::beat();
         if let Some(s) = try_receive()? {
             if !matches!(waiter.mode, WaitMode::Spin) {
                 listener.try_wait(|_| {}).map_err(iox("drain listener"))?;

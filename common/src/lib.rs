@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod ipc;
+pub mod liveness;
 pub mod nn;
 pub mod process;
 pub mod records;

@@ -120,6 +120,7 @@ pub fn write_part<T: Serialize>(
     value: &T,
     keep: usize,
 ) -> Result<PathBuf, StateError> {
+    crate::liveness::doing(crate::liveness::Activity::Checkpoint, step);
     let path = part_path(run_dir, step, part);
     let payload = postcard::to_stdvec(value).map_err(|e| StateError::Codec {
         path: path.clone(),

@@ -153,6 +153,7 @@ impl Evaluator {
                     }
                     EvalActions::Mean => self.action.copy_from_slice(&self.mean),
                 }
+                common::liveness::beat();
                 let o = self.env.step(&self.action);
                 ret += o.reward as f64;
                 len_sum += 1;

@@ -263,6 +263,7 @@ impl Ppo {
             shuffle(&mut self.perm, rng);
             stats.epochs += 1;
             for start in (0..batch - mb + 1).step_by(mb) {
+                common::liveness::beat();
                 let idx: Vec<usize> = self.perm[start..start + mb].to_vec();
                 self.mb_obs.clear();
                 for &i in &idx {
@@ -373,6 +374,7 @@ impl Ppo {
 
                 // Backward both networks, global norm clip, one Adam step.
                 backward_batch(
+                    self.isa,
                     &self.actor_layout,
                     &self.state.actor,
                     &self.actor_acts,
@@ -384,6 +386,7 @@ impl Ppo {
                 let ls = self.actor_layout.log_std.clone().expect("actor has a log-std");
                 self.grad_actor[ls].copy_from_slice(&g_log_std);
                 backward_batch(
+                    self.isa,
                     &self.critic_layout,
                     &self.state.critic,
                     &self.critic_acts,

@@ -107,6 +107,7 @@ impl PpoStream {
         self.steps += 1;
         if self.rollout.is_full() {
             let next_value = self.ppo.values(t.next_obs)[0];
+            common::liveness::doing(common::liveness::Activity::PpoUpdate, self.steps);
             self.last_update = Some(self.ppo.update(&self.rollout, &[next_value], &mut self.shuffle_rng));
             self.rollout.len = 0;
         }

@@ -7,6 +7,7 @@ use std::time::Duration;
 use anyhow::Context;
 use common::config::RunConfig;
 use common::ipc::{self, Qos, REPORT_BUFFER, SnapshotInbox, names};
+use common::liveness::{self, Activity};
 use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::{EvalCsv, Latency, read_eval_rows};
 use common::wire::{EvalReport, WireError};
@@ -47,6 +48,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
 
     let mut next: Option<usize> = None;
     while next.map_or(!expected.is_empty(), |i| i < expected.len()) {
+        liveness::doing(Activity::WaitingForSnapshot, 0);
         let sample = match snapshots.receive_wait(&stop, None) {
             Ok(s) => s,
             Err(ipc::IpcError::Interrupted) => {
@@ -76,6 +78,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
         }
         params.copy_from_slice(sample.payload());
         drop(sample);
+        liveness::doing(Activity::Evaluating, header.step);
         let report = evaluator
             .evaluate(&params, header.step, header.index)
             .with_context(|| format!("evaluating step {step}"))?;

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use common::config::RunConfig;
 use common::ipc::{self, LearnerPorts, Qos};
+use common::liveness::{self, Activity};
 use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::{Latency, StreamTiming};
 use common::resume::{self, Part};
@@ -103,6 +104,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     let mut started: Option<Instant> = None;
     loop {
         let t0 = Instant::now();
+        liveness::doing(Activity::WaitingForStep, stream.step_count());
         let step = if shutting_down {
             // Clean shutdown: the world is stepping on our last answer; its step is the checkpoint's. It
             // comes within a sim step unless the world is gone too (a failed run), so wait briefly.
@@ -124,6 +126,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             }
         };
         let t1 = Instant::now();
+        liveness::doing(Activity::Updating, stream.step_count());
         started.get_or_insert(t1);
         latency.record("wait_step", t1 - t0);
         let mut handled = None;

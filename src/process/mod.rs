@@ -53,6 +53,15 @@ impl Process {
         }
     }
 
+    /// Its slot in the run's liveness region (`common::liveness`).
+    pub const fn slot(self) -> usize {
+        match self {
+            Process::Sim => 0,
+            Process::Learner => 1,
+            Process::Eval => 2,
+        }
+    }
+
     /// The process of that name.
     pub fn from_name(name: &str) -> Option<Process> {
         Self::START_ORDER.into_iter().find(|p| p.name() == name)
@@ -74,6 +83,7 @@ pub fn set_process_name(name: &str) {
 pub fn run(process: Process, args: ProcArgs) -> ExitCode {
     set_process_name(process.name());
     init_logging();
+    common::liveness::register(&args.namespace(), process.slot());
     let result = match process {
         Process::Sim => sim::run(args),
         Process::Learner => learner::run(args),

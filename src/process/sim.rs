@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use common::config::RunConfig;
 use common::ipc::{self, STREAM_BUFFER, names};
+use common::liveness::{self, Activity};
 use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::EpisodesCsv;
 use common::resume;
@@ -48,6 +49,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     }
     loop {
         let t0 = Instant::now();
+        liveness::doing(Activity::WaitingForAction, world.step_count());
         let action = match actions.receive_wait(&waiter, &stop, None) {
             Ok(a) => a,
             Err(ipc::IpcError::Interrupted) => {
@@ -58,6 +60,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             Err(e) => return Err(e.into()),
         };
         world.latency.record("wait_action", t0.elapsed());
+        liveness::doing(Activity::Stepping, world.step_count());
         let mut advance = Advance::Continue;
         let sent = steps
             .try_send_with(Step::empty(), |m| {

@@ -1,17 +1,20 @@
-//! Minibatch forward and backward passes of the flat-parameter MLP (spec §2.4) as faer matrix–matrix
-//! products, for batch PPO (spec §5.1 phase 1, §5.6). Same layout, LayerNorm and tanh as the
-//! single-sample kernels ([`super::mlp`]), so a network trained here runs unchanged in the stream.
+//! Minibatch forward and backward passes of the flat-parameter MLP (spec §2.4), for batch PPO
+//! (spec §5.1 phase 1, §5.6). Same layout, LayerNorm and tanh as the single-sample kernels
+//! ([`super::mlp`]), so a network trained here runs unchanged in the stream.
 //!
 //! Rows are samples: the input is `B × in` row-major, every layer's output `B × out` row-major.
 //! `Y = X·Wᵀ + b` with `W` the row-major `[out, in]` weight; backward `∂W = Gᵀ·X`, `∂b = Σ_rows G`,
-//! `∂X = G·W`. With `Par::rayon(n)` faer splits the output blocks over threads (never the inner
-//! dimension), so results do not depend on thread timing.
+//! `∂X = G·W`. Each product is a row-by-row [`matvec`] on the run's [`Isa`] (the transposes made
+//! first), not a general matrix product: faer's picks its kernels (AVX-512 or not) and blocking by the
+//! host's CPU and caches, so its bits would depend on the host (docs/determinism.md). With
+//! `Par::rayon(n)` the rows are split over threads in blocks of four, and every output element is the
+//! same dot product whatever the split, so results depend neither on the thread count nor on timing.
 
-use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
+use faer::Par;
+use rayon::prelude::*;
 
 use super::arch::LN_EPS;
-use super::kernels::{layer_norm_backward, layer_norm_forward, tanh_backward, tanh_inplace};
+use super::kernels::{layer_norm_backward, layer_norm_forward, matvec, tanh_backward, tanh_inplace};
 use super::mlp::Layout;
 use super::simd::Isa;
 
@@ -38,17 +41,54 @@ pub struct BatchGrads {
     g: Vec<f32>,
     gx: Vec<f32>,
     gy: Vec<f32>,
+    /// `Xᵀ`, `Gᵀ`, `Wᵀ` of the layer at hand, and zeros for a bias-free product.
+    xt: Vec<f32>,
+    gt: Vec<f32>,
+    wt: Vec<f32>,
+    zeros: Vec<f32>,
 }
 
-/// `y[r] = b` for every row, then `Y += X·Wᵀ` (`W` is `b.len() × fan_in`, row-major).
-fn linear(x: &[f32], w: &[f32], b: &[f32], fan_in: usize, y: &mut [f32], par: Par) {
-    let (fan_out, rows) = (b.len(), x.len() / fan_in);
-    for row in y.chunks_exact_mut(fan_out) {
-        row.copy_from_slice(b);
+/// `ys[r] = W·xs[r] + b` for every row `r` of the row-major `xs` (rows of length `n`) into `ys` (rows
+/// of `b.len()`), four rows per pass over `W`.
+fn rows_matvec(isa: Isa, w: &[f32], xs: &[f32], n: usize, b: &[f32], ys: &mut [f32], par: Par) {
+    let m = b.len();
+    let block = |xs: &[f32], ys: &mut [f32]| {
+        let (mut xc, mut yc) = (xs.chunks_exact(4 * n), ys.chunks_exact_mut(4 * m));
+        for (x4, y4) in (&mut xc).zip(&mut yc) {
+            // A large batch takes long: count progress as it goes (`crate::liveness`).
+            crate::liveness::beat();
+            let mut x = x4.chunks_exact(n);
+            let mut y = y4.chunks_exact_mut(m);
+            let mut next = || (x.next().expect("4 rows"), y.next().expect("4 rows"));
+            let ((x0, y0), (x1, y1), (x2, y2), (x3, y3)) = (next(), next(), next(), next());
+            matvec(isa, w, [x0, x1, x2, x3], b, [y0, y1, y2, y3]);
+        }
+        for (x, y) in xc.remainder().chunks_exact(n).zip(yc.into_remainder().chunks_exact_mut(m)) {
+            matvec(isa, w, [x], b, [y]);
+        }
+    };
+    match par {
+        Par::Rayon(threads) if xs.len() > 4 * n => {
+            let per = (xs.len() / n).div_ceil(threads.get()).next_multiple_of(4);
+            xs.par_chunks(per * n).zip(ys.par_chunks_mut(per * m)).for_each(|(x, y)| block(x, y));
+        }
+        _ => block(xs, ys),
     }
-    let x = MatRef::from_row_major_slice(x, rows, fan_in);
-    let w = MatRef::from_row_major_slice(w, fan_out, fan_in);
-    matmul(MatMut::from_row_major_slice_mut(y, rows, fan_out), Accum::Add, x, w.transpose(), 1.0f32, par);
+}
+
+/// `out = aᵀ` for the row-major `a` (`rows × cols`).
+fn transpose(a: &[f32], rows: usize, cols: usize, out: &mut Vec<f32>) {
+    out.resize(rows * cols, 0.0);
+    for (r, row) in a.chunks_exact(cols).enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            out[c * rows + r] = v;
+        }
+    }
+}
+
+/// `Y = X·Wᵀ + b` (`W` is `b.len() × fan_in`, row-major).
+fn linear(isa: Isa, x: &[f32], w: &[f32], b: &[f32], fan_in: usize, y: &mut [f32], par: Par) {
+    rows_matvec(isa, w, x, fan_in, b, y, par);
 }
 
 /// Forward pass of a minibatch `x` (`rows × obs`); returns the head output (`rows × out`).
@@ -79,14 +119,14 @@ pub fn forward_batch<'a>(
         if l == hl {
             acts.out.resize(rows * fo, 0.0);
             let input = if l == 0 { &acts.input } else { &acts.hidden[l - 1] };
-            linear(input, w, b, fi, &mut acts.out, par);
+            linear(isa, input, w, b, fi, &mut acts.out, par);
             break;
         }
         let mut y = std::mem::take(&mut acts.hidden[l]);
         y.resize(rows * fo, 0.0);
         {
             let input = if l == 0 { &acts.input } else { &acts.hidden[l - 1] };
-            linear(input, w, b, fi, &mut y, par);
+            linear(isa, input, w, b, fi, &mut y, par);
         }
         if let Some((g, beta)) = &layer.ln {
             let (g, beta) = (&params[g.clone()], &params[beta.clone()]);
@@ -106,7 +146,9 @@ pub fn forward_batch<'a>(
 
 /// Backward pass: `grad` (parameter layout) receives `∂(Σ g_out ⊙ out)/∂θ` for every MLP parameter of
 /// the batch in `acts` (`g_out` is `rows × out`); log-std entries are left untouched.
+#[allow(clippy::too_many_arguments)]
 pub fn backward_batch(
+    isa: Isa,
     layout: &Layout,
     params: &[f32],
     acts: &BatchActs,
@@ -117,17 +159,18 @@ pub fn backward_batch(
 ) {
     assert_eq!(grad.len(), layout.len);
     let rows = acts.rows;
-    let BatchGrads { g, gx, gy } = scratch;
+    let BatchGrads { g, gx, gy, xt, gt, wt, zeros } = scratch;
     g.clear();
     g.extend_from_slice(g_out);
     for l in (0..layout.layers.len()).rev() {
         let layer = &layout.layers[l];
         let (fi, fo) = (layer.fan_in, layer.fan_out);
         let x = if l == 0 { &acts.input[..] } else { &acts.hidden[l - 1][..] };
-        let gm = MatRef::from_row_major_slice(g, rows, fo);
-        // ∂W = Gᵀ·X, ∂b = column sums of G.
-        let gw = MatMut::from_row_major_slice_mut(&mut grad[layer.weight.clone()], fo, fi);
-        matmul(gw, Accum::Replace, gm.transpose(), MatRef::from_row_major_slice(x, rows, fi), 1.0f32, par);
+        zeros.resize(fi, 0.0);
+        // ∂W = Gᵀ·X: row o is Xᵀ·(column o of G). ∂b = column sums of G.
+        transpose(x, rows, fi, xt);
+        transpose(g, rows, fo, gt);
+        rows_matvec(isa, xt, gt, rows, zeros, &mut grad[layer.weight.clone()], par);
         let gb = &mut grad[layer.bias.clone()];
         gb.fill(0.0);
         for row in g.chunks_exact(fo) {
@@ -139,9 +182,10 @@ pub fn backward_batch(
             break;
         }
         // ∂X = G·W, then back through tanh (and LayerNorm) of hidden layer l − 1.
+        // Row r of ∂X is Wᵀ·(row r of G).
         gx.resize(rows * fi, 0.0);
-        let w = MatRef::from_row_major_slice(&params[layer.weight.clone()], fo, fi);
-        matmul(MatMut::from_row_major_slice_mut(gx, rows, fi), Accum::Replace, gm, w, 1.0f32, par);
+        transpose(&params[layer.weight.clone()], fo, fi, wt);
+        rows_matvec(isa, wt, g, fo, zeros, gx, par);
         let h = &acts.hidden[l - 1];
         gy.resize(rows * fi, 0.0);
         tanh_backward(gx, h, gy);
@@ -202,7 +246,16 @@ mod tests {
             let mut acts = BatchActs::default();
             let out = forward_batch(Isa::Portable, &layout, &params, &x, &mut acts, Par::Seq).to_vec();
             let mut grad = vec![0.0; layout.len];
-            backward_batch(&layout, &params, &acts, &g_out, &mut grad, &mut BatchGrads::default(), Par::Seq);
+            backward_batch(
+                Isa::Portable,
+                &layout,
+                &params,
+                &acts,
+                &g_out,
+                &mut grad,
+                &mut BatchGrads::default(),
+                Par::Seq,
+            );
 
             let mut sum = vec![0.0f32; layout.len];
             for r in 0..rows {
@@ -223,6 +276,30 @@ mod tests {
                     continue;
                 }
                 assert!((s - v).abs() < 1e-4 * (1.0 + s.abs()), "ln={ln} grad[{i}]: {s} vs {v}");
+            }
+        }
+    }
+
+    /// The bits depend neither on the thread count nor on how rows fall into blocks of four.
+    #[test]
+    fn threads_do_not_change_the_bits() {
+        let arch = Arch { obs_dim: 7, act_dim: 3, hidden: 24, hidden_layers: 2, layer_norm: true };
+        let layout = Layout::new(&arch, Net::Actor);
+        let params = init_actor(&arch, 0.0, -0.5, &mut rng_for(2, Role::Init, 0));
+        let rows = 13;
+        let x: Vec<f32> = (0..rows * 7).map(|i| ((i * 37 % 11) as f32 - 5.0) / 4.0).collect();
+        let g_out: Vec<f32> = (0..rows * 3).map(|i| ((i * 13 % 7) as f32 - 3.0) / 3.0).collect();
+        for isa in crate::nn::kernels::supported_isas() {
+            let pass = |par: Par| {
+                let mut acts = BatchActs::default();
+                let out = forward_batch(isa, &layout, &params, &x, &mut acts, par).to_vec();
+                let mut grad = vec![0.0; layout.len];
+                backward_batch(isa, &layout, &params, &acts, &g_out, &mut grad, &mut BatchGrads::default(), par);
+                (out, grad)
+            };
+            let seq = pass(Par::Seq);
+            for t in [2, 3] {
+                assert_eq!(seq, pass(Par::rayon(t)), "{isa:?}, {t} threads");
             }
         }
     }
