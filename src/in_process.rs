@@ -24,6 +24,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
     let t_run = Instant::now();
     let stop = ipc::termination_flag();
     let cfg = &run.cfg;
+    crate::run_dir::check_free_space(cfg, &run.dir)?;
     let mut world = TrainingWorld::new(cfg, Some(EpisodesCsv::create(&run.dir.join("episodes.csv"))?))?;
     let mut stream = LearnerStream::new(cfg, world.obs_dim(), world.act_dim())?;
 

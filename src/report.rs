@@ -818,7 +818,7 @@ pub fn write(dir: &Path, out: Option<&Path>, window: Window) -> anyhow::Result<R
     let mut files = Vec::new();
     let mut put = |name: &str, text: String| -> anyhow::Result<()> {
         let p = out.join(name);
-        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        common::records::write_atomic(&p, text.as_bytes()).with_context(|| format!("writing {}", p.display()))?;
         files.push(p);
         Ok(())
     };

@@ -2,7 +2,6 @@
 //! runs never write into the same directory.
 
 use std::fs::File;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
@@ -36,9 +35,17 @@ impl RunDir {
             cfg.seed = seed;
         }
         if let Some(steps) = overrides.steps {
+            if steps == 0 {
+                bail!("--steps: expected a positive number of stream steps, got 0");
+            }
             cfg.steps = steps;
         }
-        cfg.validate(config)?;
+        let checked = cfg.validate(config);
+        if let Overrides { seed: None, steps: None } = overrides {
+            checked?;
+        } else {
+            checked.context("after the command line's --seed/--steps")?;
+        }
         Self::create(cfg, out)
     }
 
@@ -67,10 +74,10 @@ impl RunDir {
             }
             _ => {}
         }
-        let mut f = File::create(dir.join("config.toml"))?;
-        writeln!(f, "# Resolved config of this run (every default filled in); streamrl wrote it.")?;
-        f.write_all(cfg.to_toml().as_bytes())?;
-        f.sync_all()?;
+        let text =
+            format!("# Resolved config of this run (every default filled in); streamrl wrote it.\n{}", cfg.to_toml());
+        common::records::write_atomic(&dir.join("config.toml"), text.as_bytes())
+            .with_context(|| format!("writing {}", dir.join("config.toml").display()))?;
         Ok(Self { cfg, dir, _lock: lock })
     }
 
@@ -158,7 +165,7 @@ impl RunSummary {
     /// Write `run.json`.
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
         let path = dir.join("run.json");
-        std::fs::write(&path, serde_json::to_string_pretty(self)? + "\n")
+        common::records::write_atomic(&path, (serde_json::to_string_pretty(self)? + "\n").as_bytes())
             .with_context(|| format!("writing {}", path.display()))
     }
 }
@@ -168,4 +175,41 @@ pub fn last_success_rate(eval_csv: &Path) -> Option<f32> {
     let text = std::fs::read_to_string(eval_csv).ok()?;
     let last = text.lines().skip(1).filter(|l| !l.is_empty()).last()?;
     last.split(',').nth(2)?.parse().ok()
+}
+
+/// Bytes a run of `cfg` writes at most, roughly and on the high side: its resume checkpoints (the
+/// learner's part holds weights, traces and moments, ≈ 20 bytes per parameter; `keep + 1` of each
+/// part), its final and interrupted weights, `episodes.csv` (≈ 0.3 bytes per step) and the small files.
+pub fn bytes_needed(cfg: &RunConfig) -> u64 {
+    let (obs, act) = cfg.task.name.dims();
+    let arch = cfg.arch(obs, act);
+    let params = (arch.actor_param_count() + arch.critic_param_count()) as u64;
+    let small = 256 * 1024;
+    let checkpoints = if cfg.checkpoint.every == 0 { 1 } else { cfg.checkpoint.keep as u64 + 1 };
+    checkpoints * (24 * params + small) + 2 * 4 * params + cfg.steps / 2 + small
+}
+
+/// Refuse to start a run into a filesystem without room for what it will write, naming the directory.
+pub fn check_free_space(cfg: &RunConfig, dir: &Path) -> anyhow::Result<()> {
+    let c = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).context("a path without NUL bytes")?;
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: statvfs writes into the struct we own; the path is NUL-terminated.
+    if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+        return Err(std::io::Error::last_os_error())
+            .with_context(|| format!("checking free space of {}", dir.display()));
+    }
+    let free = st.f_bavail as u64 * st.f_frsize as u64;
+    let need = bytes_needed(cfg);
+    if free < need {
+        bail!(
+            "{}: {:.1} MB free on its filesystem, and this run writes up to about {:.1} MB (checkpoint.keep = {} \
+             resume checkpoints, weights, episodes.csv): free some space, write elsewhere with --out, or lower \
+             checkpoint.keep",
+            dir.display(),
+            free as f64 / 1e6,
+            need as f64 / 1e6,
+            cfg.checkpoint.keep
+        );
+    }
+    Ok(())
 }

@@ -10,7 +10,7 @@
 //! forwarded as SIGTERM, learner-proc first: a clean shutdown that checkpoints the current step and
 //! flushes results. `streamrl run --resume` starts from [`prepare_resume`].
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -359,14 +359,20 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         tracing::warn!("removed {removed} leftover iceoryx2 files of an earlier run of {}", run.dir.display());
     }
     let launcher = Launcher::new(opts)?;
+    crate::run_dir::check_free_space(&run.cfg, &run.dir)?;
     // Refuse here, not in three children: a host without the run's ISA cannot give its numbers.
     run.cfg.learner.isa.checked().with_context(|| run.dir.join("config.toml").display().to_string())?;
     let policy = &run.cfg.supervisor;
     let mut restarts = 0u32;
     let mut resume = opts.resume;
+    // Across attempts: the step the first one started from, the newest step the learner reported.
+    let (mut first_step, mut last_step, mut attempt) = (None, 0u64, 0u32);
     let result = loop {
         let from = if resume { prepare_resume(&run.dir)? } else { None };
-        match supervise(run, opts, &ns, &launcher, &stop, from, observer) {
+        first_step.get_or_insert(from.unwrap_or(0));
+        last_step = last_step.max(from.unwrap_or(0));
+        attempt += 1;
+        match supervise(run, opts, &ns, &launcher, &stop, (attempt, from), &mut last_step, observer) {
             Err(e)
                 if policy.restart == RestartPolicy::OnFailure
                     && restarts < policy.max_restarts
@@ -397,23 +403,45 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         Err(e) if matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)) => "interrupted",
         Err(_) => "failed",
     };
-    let timing = StreamTiming::read(&run.dir);
+    let timing = StreamTiming::read(&run.dir).filter(|_| result.is_ok());
+    let wall_seconds = t0.elapsed().as_secs_f64();
+    // An unfinished run reports how far it got: its newest checkpoint or the learner's last report.
+    let steps = match timing {
+        Some(t) => t.steps,
+        None => last_step.max(common::resume::newest_valid(&run.dir).step.unwrap_or(0)),
+    };
+    let steps_per_second = match timing {
+        // One uninterrupted attempt from the start: the learner's own stream throughput.
+        Some(t) if attempt == 1 && first_step == Some(0) => t.steps_per_second(),
+        // Otherwise the steps made by every attempt of this command over its wall time.
+        _ => steps.saturating_sub(first_step.unwrap_or(0)) as f64 / wall_seconds.max(1e-9),
+    };
     let summary = RunSummary {
         status: status.into(),
-        steps: timing.map_or(0, |t| t.steps),
-        wall_seconds: t0.elapsed().as_secs_f64(),
-        steps_per_second: timing.map_or(0.0, |t| t.steps_per_second()),
+        steps,
+        wall_seconds,
+        steps_per_second,
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: "three-process".into(),
         restarts,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
-    summary.write(&run.dir)?;
+    if let Err(write) = summary.write(&run.dir) {
+        // The run's own failure comes first; bookkeeping that fails after it must not hide it.
+        let Err(first) = result else { return Err(write) };
+        tracing::error!("{write:#}");
+        eprintln!("streamrl: also: {write:#}");
+        return Err(first);
+    }
     if result.is_ok() {
         // A complete run needs no resume state (final.safetensors has its weights).
         let dir = common::resume::checkpoint_dir(&run.dir);
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
+        }
+        let stale = run.dir.join("interrupted.safetensors");
+        if stale.exists() {
+            std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
         }
     }
     result.map(|()| summary)
@@ -425,7 +453,8 @@ fn supervise(
     ns: &Namespace,
     launcher: &Launcher,
     stop: &std::sync::atomic::AtomicBool,
-    resume_step: Option<u64>,
+    (attempt, resume_step): (u32, Option<u64>),
+    last_step: &mut u64,
     observer: &mut dyn Observer,
 ) -> anyhow::Result<()> {
     let node = ns.node("supervisor")?;
@@ -437,7 +466,17 @@ fn supervise(
     for p in Process::START_ORDER {
         let name = p.name();
         let log = run.dir.join("logs").join(format!("{name}.log"));
-        let file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        // Appended, one marker per attempt, so that the lines of a process that died stay readable
+        // after a restart or `--resume`.
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .with_context(|| format!("opening {}", log.display()))?;
+        let since = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let start = resume_step.map_or("from the beginning".to_string(), |k| format!("resuming at step {k}"));
+        writeln!(file, "==== streamrl: attempt {attempt}, {start}, unix time {since} ====")
+            .with_context(|| format!("writing {}", log.display()))?;
         let mut cmd = launcher.command(p);
         cmd.arg("--run-dir").arg(&run.dir).arg("--namespace").arg(&ns.id);
         if let Some(k) = resume_step {
@@ -466,6 +505,7 @@ fn supervise(
             return Err(RunFailure::Interrupted.into());
         }
         while let Some(s) = status.try_receive()? {
+            *last_step = (*last_step).max(s.step);
             progress.step(s.step, Phase::from_u32(s.phase));
             observer.status(&s);
         }

@@ -167,6 +167,8 @@ fn a_stall_with_restart_on_failure_resumes_and_ends_as_an_uninterrupted_run() {
     );
     let summary = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
     assert!(summary.contains("\"restarts\": 1"), "{summary}");
+    let log = std::fs::read_to_string(run_dir.join("logs/learner-proc.log")).unwrap();
+    assert!(log.contains("attempt 1, from the beginning") && log.contains("attempt 2, resuming at step"), "{log}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -332,6 +332,14 @@ fn interrupt_is_a_clean_shutdown() {
     assert!(run_dir.join("interrupted.safetensors").exists(), "learner did not save on shutdown");
     let summary = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
     assert!(summary.contains("\"interrupted\""), "{summary}");
+    // It says how far it got (at least the 1,000 steps of its second evaluation), not 0.
+    let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert!(v["steps"].as_u64().unwrap() >= 1000, "{summary}");
+    // A clean shutdown is no error in any process's log.
+    for p in ["sim-proc", "learner-proc", "eval-proc"] {
+        let log = std::fs::read_to_string(run_dir.join("logs").join(format!("{p}.log"))).unwrap();
+        assert!(!log.contains("ERROR"), "{p}.log has an error after a clean shutdown:\n{log}");
+    }
     no_leftovers(&run_dir);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -417,6 +425,11 @@ fn a_bad_config_names_file_and_field() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success());
     assert!(err.contains("typo.toml") && err.contains("kapa_policy"), "{err}");
+    // A bad command-line value is named as the command line's, not as the file's field.
+    let cfg = short_config(&dir, "good", 1000, false, "");
+    let r = run_streamrl(&["run", cfg.to_str().unwrap(), "--steps", "0", "--out", dir.join("runs").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("--steps") && !err.contains("field `steps`"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -299,9 +299,20 @@ fn interrupted_method_resumes_exactly(method: &str) {
     let sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
     let run_dir = out.join(&name).join("5");
     interrupt_after_evaluations(&run_dir, 2, sup);
+    assert!(run_dir.join("interrupted.safetensors").exists(), "{method}: no weights saved at the interruption");
     let r = run(&["run", "--resume", run_dir.to_str().unwrap(), "--quiet"], &[]);
     assert!(r.status.success(), "{method}: resumed run failed: {}", stderr(&r));
     assert_same_as(&run_dir, &reference);
+    // The complete run keeps no stale weights of its interruption, and each process's log keeps the
+    // lines of both attempts.
+    assert!(!run_dir.join("interrupted.safetensors").exists(), "{method}: stale interrupted.safetensors");
+    for p in ["sim-proc", "learner-proc", "eval-proc"] {
+        let log = std::fs::read_to_string(run_dir.join("logs").join(format!("{p}.log"))).unwrap();
+        assert!(
+            log.contains("attempt 1, from the beginning") && log.contains("attempt 1, resuming at step"),
+            "{method}: {p}.log lost an attempt:\n{log}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -535,7 +535,12 @@ fn wait_for<S>(
             WaitMode::Spin => core::hint::spin_loop(),
             WaitMode::SpinThenBlock if t0.elapsed() < waiter.spin => core::hint::spin_loop(),
             WaitMode::SpinThenBlock | WaitMode::Block => {
-                listener.timed_wait(|_| {}, waiter.tick).map_err(iox("wait"))?;
+                // A signal wakes the wait early (SIGTERM of a clean shutdown does): the stop flag, checked
+                // next, decides; only a real failure is an error.
+                match listener.timed_wait(|_| {}, waiter.tick) {
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Err(e) => return Err(iox("wait")(e)),
+                }
             }
         }
     }

@@ -18,12 +18,71 @@ pub struct RecordError {
     pub source: std::io::Error,
 }
 
+/// Write `bytes` to `path` so that the file is either complete or absent: into a temporary file beside
+/// it, synced, then renamed over it (and the directory synced); a failure (a full disk) removes the
+/// temporary file and leaves any older `path` as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    let written = File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        File::open(dir)?.sync_all()?;
+    }
+    Ok(())
+}
+
 fn open(path: &Path, header: &str) -> Result<File, RecordError> {
     let err = |source| RecordError { path: path.to_path_buf(), source };
-    let mut f = OpenOptions::new().create(true).write(true).truncate(true).open(path).map_err(err)?;
-    writeln!(f, "{header}").map_err(err)?;
-    f.flush().map_err(err)?;
-    Ok(f)
+    write_atomic(path, format!("{header}\n").as_bytes()).map_err(err)?;
+    // Appending, so that cutting a failed write back (`Rows::flush`) never leaves a hole.
+    OpenOptions::new().append(true).open(path).map_err(err)
+}
+
+/// A CSV file written in whole rows: rows gather in memory and reach the file in one write per flush;
+/// a write that fails (a full disk) cuts the file back to its last whole row, so the file never ends
+/// in a partial row, and the error names the file.
+struct Rows {
+    file: File,
+    path: PathBuf,
+    /// Bytes of whole rows in the file.
+    len: u64,
+    pending: String,
+}
+
+impl Rows {
+    fn new(file: File, path: &Path) -> Result<Self, RecordError> {
+        let len = file.metadata().map_err(|source| RecordError { path: path.to_path_buf(), source })?.len();
+        Ok(Self { file, path: path.to_path_buf(), len, pending: String::new() })
+    }
+
+    fn push(&mut self, row: std::fmt::Arguments) {
+        use std::fmt::Write as _;
+        let _ = writeln!(self.pending, "{row}");
+    }
+
+    fn flush(&mut self) -> Result<(), RecordError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        match self.file.write_all(self.pending.as_bytes()) {
+            Ok(()) => {
+                self.len += self.pending.len() as u64;
+                self.pending.clear();
+                Ok(())
+            }
+            Err(source) => {
+                let _ = self.file.set_len(self.len);
+                Err(RecordError { path: self.path.clone(), source })
+            }
+        }
+    }
 }
 
 /// Open an existing record file for appending (a resumed run); it must start with `header`.
@@ -58,9 +117,7 @@ pub fn truncate_rows(path: &Path, step_column: usize, max_step: u64) -> Result<u
             kept += 1;
         }
     }
-    let tmp = path.with_extension("csv.tmp");
-    std::fs::write(&tmp, out).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(err)?;
+    write_atomic(path, out.as_bytes()).map_err(err)?;
     Ok(kept)
 }
 
@@ -103,25 +160,23 @@ pub const EPISODES_HEADER: &str = "episode,end_step,return,length,success,termin
 
 /// `eval.csv`: one row per evaluated snapshot.
 pub struct EvalCsv {
-    file: File,
-    path: PathBuf,
+    rows: Rows,
 }
 
 impl EvalCsv {
     /// Create (truncate) the file and write its header.
     pub fn create(path: &Path) -> Result<Self, RecordError> {
-        Ok(Self { file: open(path, EVAL_HEADER)?, path: path.to_path_buf() })
+        Ok(Self { rows: Rows::new(open(path, EVAL_HEADER)?, path)? })
     }
 
     /// Append to the file of a resumed run (already cut back by [`truncate_rows`]).
     pub fn append_to(path: &Path) -> Result<Self, RecordError> {
-        Ok(Self { file: open_append(path, EVAL_HEADER)?, path: path.to_path_buf() })
+        Ok(Self { rows: Rows::new(open_append(path, EVAL_HEADER)?, path)? })
     }
 
     /// Append one row and flush it to the OS.
     pub fn append(&mut self, r: &EvalReport) -> Result<(), RecordError> {
-        writeln!(
-            self.file,
+        self.rows.push(format_args!(
             "{},{},{},{},{},{},{:.3}",
             r.step,
             Phase::from_u32(r.phase).name(),
@@ -130,9 +185,8 @@ impl EvalCsv {
             r.mean_length,
             r.episodes,
             r.wall_seconds
-        )
-        .and_then(|_| self.file.flush())
-        .map_err(|source| RecordError { path: self.path.clone(), source })
+        ));
+        self.rows.flush()
     }
 }
 
@@ -159,25 +213,27 @@ pub struct EpisodeRecord {
 
 /// `episodes.csv`: one row per finished training episode.
 pub struct EpisodesCsv {
-    file: std::io::BufWriter<File>,
-    path: PathBuf,
+    rows: Rows,
 }
+
+/// Buffered rows beyond which [`EpisodesCsv::append`] flushes by itself.
+const EPISODES_BUFFER: usize = 64 * 1024;
 
 impl EpisodesCsv {
     /// Create (truncate) the file and write its header.
     pub fn create(path: &Path) -> Result<Self, RecordError> {
-        Ok(Self { file: std::io::BufWriter::new(open(path, EPISODES_HEADER)?), path: path.to_path_buf() })
+        Ok(Self { rows: Rows::new(open(path, EPISODES_HEADER)?, path)? })
     }
 
     /// Append to the file of a resumed run (already cut back by [`truncate_rows`]).
     pub fn append_to(path: &Path) -> Result<Self, RecordError> {
-        Ok(Self { file: std::io::BufWriter::new(open_append(path, EPISODES_HEADER)?), path: path.to_path_buf() })
+        Ok(Self { rows: Rows::new(open_append(path, EPISODES_HEADER)?, path)? })
     }
 
-    /// Append one row (buffered; flushed by [`Self::flush`], on every eval and at the end).
+    /// Append one row (buffered; flushed by [`Self::flush`], on every eval and at the end, and when
+    /// the buffer is full).
     pub fn append(&mut self, e: &EpisodeRecord) -> Result<(), RecordError> {
-        writeln!(
-            self.file,
+        self.rows.push(format_args!(
             "{},{},{},{},{},{},{},{}",
             e.episode,
             e.end_step,
@@ -187,13 +243,13 @@ impl EpisodesCsv {
             e.terminated as u8,
             e.truncated as u8,
             e.phase.name()
-        )
-        .map_err(|source| RecordError { path: self.path.clone(), source })
+        ));
+        if self.rows.pending.len() >= EPISODES_BUFFER { self.rows.flush() } else { Ok(()) }
     }
 
     /// Flush buffered rows to the OS.
     pub fn flush(&mut self) -> Result<(), RecordError> {
-        self.file.flush().map_err(|source| RecordError { path: self.path.clone(), source })
+        self.rows.flush()
     }
 }
 
@@ -261,7 +317,7 @@ impl Latency {
     /// Write the summary to `<dir>/latency-<process>.csv`.
     pub fn write(&self, dir: &Path, process: &str) -> Result<(), RecordError> {
         let path = dir.join(format!("latency-{process}.csv"));
-        std::fs::write(&path, self.summary(process)).map_err(|source| RecordError { path, source })
+        write_atomic(&path, self.summary(process).as_bytes()).map_err(|source| RecordError { path, source })
     }
 }
 
@@ -288,7 +344,7 @@ impl StreamTiming {
     pub fn write(&self, dir: &Path) -> Result<(), RecordError> {
         let path = dir.join("stream.json");
         let text = serde_json::to_string(self).expect("serialises");
-        std::fs::write(&path, text).map_err(|source| RecordError { path, source })
+        write_atomic(&path, text.as_bytes()).map_err(|source| RecordError { path, source })
     }
 
     /// Read `<dir>/stream.json`.

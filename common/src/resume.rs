@@ -13,7 +13,7 @@
 //! reader sees either the old file or the complete new one.
 
 use std::fs::File;
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -138,15 +138,8 @@ pub fn write_part<T: Serialize>(
     bytes.extend_from_slice(&payload);
     let dir = checkpoint_dir(run_dir);
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-    let tmp = dir.join(format!(".{step:012}.{}.tmp", part.name()));
-    {
-        let mut f = File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(&bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
-    }
-    std::fs::rename(&tmp, &path).map_err(io(&path))?;
-    // The rename itself is durable only once the directory is synced.
-    File::open(&dir).and_then(|d| d.sync_all()).map_err(io(&dir))?;
+    // Complete or absent, even on a full disk (the rename is durable once the directory is synced).
+    crate::records::write_atomic(&path, &bytes).map_err(io(&path))?;
     let steps = list_steps(run_dir, part);
     for &old in steps.iter().rev().skip(keep.max(1) + 1) {
         let p = part_path(run_dir, old, part);

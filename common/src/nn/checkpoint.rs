@@ -151,7 +151,7 @@ pub fn save_checkpoint(
     let mut meta = metadata.clone();
     meta.entry("format".into()).or_insert_with(|| "pt".into());
     let bytes = serialize_sorted(views, &meta);
-    std::fs::write(path, bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
+    crate::records::write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
 }
 
 /// Write flat `f32` vectors as 1-D safetensors tensors (e.g. a resumable training state: weights plus
@@ -165,15 +165,7 @@ pub fn save_tensors(
     let views: Vec<(String, F32View)> =
         tensors.iter().map(|(n, d)| (n.to_string(), F32View { shape: vec![d.len()], data: d })).collect();
     let bytes = serialize_sorted(views, metadata);
-    let io = |source| NnError::Io { path: path.to_path_buf(), source };
-    let tmp = path.with_extension("tmp");
-    {
-        use std::io::Write;
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(&bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
+    crate::records::write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
 }
 
 /// A safetensors file's bytes and its `__metadata__` map.
