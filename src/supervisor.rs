@@ -372,7 +372,8 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         first_step.get_or_insert(from.unwrap_or(0));
         last_step = last_step.max(from.unwrap_or(0));
         attempt += 1;
-        match supervise(run, opts, &ns, &launcher, &stop, (attempt, from), &mut last_step, observer) {
+        let this = Attempt { number: attempt, from, last_step: &mut last_step };
+        match supervise(run, opts, &ns, &launcher, &stop, this, observer) {
             Err(e)
                 if policy.restart == RestartPolicy::OnFailure
                     && restarts < policy.max_restarts
@@ -447,16 +448,26 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
     result.map(|()| summary)
 }
 
+/// One start of the pipeline within a `streamrl run`.
+struct Attempt<'a> {
+    /// 1 for the first start of this command, then one more per restart.
+    number: u32,
+    /// The checkpoint step it resumes from.
+    from: Option<u64>,
+    /// The newest step the learner reported, over every attempt.
+    last_step: &'a mut u64,
+}
+
 fn supervise(
     run: &RunDir,
     opts: &Options,
     ns: &Namespace,
     launcher: &Launcher,
     stop: &std::sync::atomic::AtomicBool,
-    (attempt, resume_step): (u32, Option<u64>),
-    last_step: &mut u64,
+    attempt: Attempt<'_>,
     observer: &mut dyn Observer,
 ) -> anyhow::Result<()> {
+    let Attempt { number: attempt, from: resume_step, last_step } = attempt;
     let node = ns.node("supervisor")?;
     let status = ipc::inbox::<Status>(&node, names::STATUS, REPORT_BUFFER)?;
     let reports = ipc::inbox::<EvalReport>(&node, names::EVAL_REPORT, REPORT_BUFFER)?;
