@@ -253,6 +253,61 @@ impl Robot {
         }
     }
 
+    /// Give a robot just [`Self::place`]d the velocities of a moving one: the root frame origin's linear
+    /// and the root's angular velocity (world), and joint velocities `qd` (action order). Each child gets
+    /// its parent's rigid motion plus its joint's own; a multibody also gets the matching generalized
+    /// velocities (free root: COM linear and angular velocity; then one rate per joint).
+    pub fn set_velocities(&self, world: &mut World, root_linvel: Vector, root_angvel: Vector, qd: &[f32]) {
+        let mut rate = vec![0.0f32; self.joints.len()];
+        for (&i, &v) in self.actuated.iter().zip(qd) {
+            rate[i] = v;
+        }
+        let bodies = &mut world.state.bodies;
+        let root = &mut bodies[self.links[self.root].body];
+        let origin = root.translation();
+        let com = root.center_of_mass();
+        root.set_angvel(root_angvel, false);
+        root.set_linvel(root_linvel + root_angvel.cross(com - origin), false);
+        for (j, &r) in self.joints.iter().zip(&rate) {
+            let parent = &bodies[j.parent];
+            let frame = parent.position() * j.frame1;
+            let axis = frame.rotation * Vector::X;
+            let child_com = bodies[j.child].center_of_mass();
+            let mut v = parent.velocity_at_point(child_com);
+            let mut w = parent.angvel();
+            match j.kind {
+                JointKind::Revolute => {
+                    w += axis * r;
+                    v += (axis * r).cross(child_com - frame.translation);
+                }
+                JointKind::Prismatic => v += axis * r,
+                JointKind::Fixed => {}
+            }
+            let child = &mut bodies[j.child];
+            child.set_linvel(v, false);
+            child.set_angvel(w, false);
+        }
+        if self.model == JointModel::Multibody {
+            let root = &world.state.bodies[self.links[self.root].body];
+            let (v, w) = (root.linvel(), root.angvel());
+            for (j, &r) in self.joints.iter().zip(&rate) {
+                let JointHandle::Multibody(h) = j.handle else { continue };
+                let Some((mb, id)) = world.state.multibody_joints.get_mut(h) else { continue };
+                let dof = mb.link(id).expect("multibody link").assembly_id();
+                let mut gv = mb.generalized_velocity_mut();
+                if gv.len() >= 6 {
+                    for k in 0..3 {
+                        gv[k] = v[k];
+                        gv[3 + k] = w[k];
+                    }
+                }
+                if j.kind != JointKind::Fixed && dof < gv.len() {
+                    gv[dof] = r;
+                }
+            }
+        }
+    }
+
     /// Forward kinematics without a world: the pose of every link (in [`Self::links`] order) with the root
     /// at `root_pose` and the actuated joints at `q` (action order; other joints at 0). This is where
     /// [`Self::place`] puts the bodies.

@@ -85,6 +85,21 @@ pub struct ResetOptions {
     pub goal: Option<[f32; 2]>,
 }
 
+/// A full robot state for [`QuadrupedReach::set_state`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotState {
+    /// Base frame pose (world).
+    pub base_pose: Pose,
+    /// Linear velocity of the base link's COM (ManiSkill's `root_linear_velocity`), world, m/s.
+    pub base_linvel: Vector,
+    /// Base angular velocity, world, rad/s.
+    pub base_angvel: Vector,
+    /// Joint positions, action order, rad.
+    pub qpos: [f32; ACT_DIM],
+    /// Joint velocities, action order, rad/s.
+    pub qvel: [f32; ACT_DIM],
+}
+
 /// The terms of the dense reward (`tasks.md` §2.7), as computed for the last step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
@@ -163,6 +178,7 @@ pub struct QuadrupedReach {
     terms: RewardTerms,
     base_force: f32,
     diverged: bool,
+    foot_friction: f32,
 }
 
 impl QuadrupedReach {
@@ -178,7 +194,18 @@ impl QuadrupedReach {
         joint_model: JointModel,
         max_episode_steps: u32,
     ) -> Result<Self, SimError> {
-        let mut world = World::new(&SOLVER);
+        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    }
+
+    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
+    pub fn with_settings(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        settings: &WorldSettings,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        let mut world = World::new(settings);
         let feet_names: Vec<String> = LEGS.iter().map(|l| format!("{l}_FOOT")).collect();
         let friction: Vec<(&str, f32)> = feet_names.iter().map(|n| (n.as_str(), FOOT_FRICTION)).collect();
         let root_pose = standing_pose();
@@ -234,6 +261,7 @@ impl QuadrupedReach {
             terms: RewardTerms::default(),
             base_force: 0.0,
             diverged: false,
+            foot_friction: FOOT_FRICTION,
         };
         task.apply_world_effects();
         task.observe();
@@ -250,6 +278,11 @@ impl QuadrupedReach {
     fn apply_world_effects(&mut self) {
         let e = &self.effects;
         self.world.set_ground_friction(e.ground_friction.unwrap_or(DEFAULT_FRICTION));
+        if self.foot_friction != FOOT_FRICTION {
+            for &f in &self.feet {
+                self.world.friction.set_material(&mut self.world.state.colliders, f, self.foot_friction);
+            }
+        }
         for (g, &s) in self.gains.iter_mut().zip(&e.motor_strength) {
             *g = DRIVE_GAINS.scaled(s);
         }
@@ -267,6 +300,15 @@ impl QuadrupedReach {
         if body.mass_properties().local_mprops != mass {
             body.set_additional_mass_properties(mass, false);
             body.recompute_mass_properties_from_colliders(&self.world.state.colliders);
+        }
+    }
+
+    /// Give the feet another material friction coefficient (ManiSkill's is [`FOOT_FRICTION`]), for
+    /// sensitivity studies; it holds across resets.
+    pub fn set_foot_friction(&mut self, coefficient: f32) {
+        self.foot_friction = coefficient;
+        for &f in &self.feet {
+            self.world.friction.set_material(&mut self.world.state.colliders, f, coefficient);
         }
     }
 
@@ -299,6 +341,23 @@ impl QuadrupedReach {
         self.diverged = false;
         self.observe();
         &self.obs
+    }
+
+    /// Put the robot into an arbitrary state (another simulator's, for side-by-side replays): base frame
+    /// pose, base-link velocities as ManiSkill reports them (linear at the base link's COM, angular;
+    /// world frame), joint positions and velocities (action order) and the goal. Drive targets become
+    /// the joint positions (ManiSkill's controller reset); the step counter restarts at 0.
+    pub fn set_state(&mut self, state: &RobotState, goal: [f32; 2]) {
+        let com = state.base_pose.rotation * Vector::from(BASE_LINK_COM);
+        let origin_linvel = state.base_linvel - state.base_angvel.cross(com);
+        self.robot.place(&mut self.world, state.base_pose, &state.qpos);
+        self.robot.set_velocities(&mut self.world, origin_linvel, state.base_angvel, &state.qvel);
+        self.targets = state.qpos;
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        self.goal = goal;
+        self.elapsed = 0;
+        self.diverged = false;
+        self.observe();
     }
 
     /// One control step with an action already through the scenario (clipped again here): target =
@@ -473,6 +532,29 @@ impl QuadrupedReach {
     /// The world (read-only), for diagnostics.
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// The world, mutable, for experiments on its physics (joint softness, solver parameters). Changes
+    /// to the evolving state are undone by the next reset, which restores the initial snapshot.
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// Base linear velocity at the base link's COM and angular velocity, world (observation 24..30).
+    pub fn base_velocity(&self) -> ([f32; 3], [f32; 3]) {
+        let o = &self.obs;
+        ([o[24], o[25], o[26]], [o[27], o[28], o[29]])
+    }
+
+    /// Base orientation as a quaternion [w, x, y, z].
+    pub fn base_quaternion(&self) -> [f32; 4] {
+        let q = self.world.state.bodies[self.base].rotation();
+        [q.w, q.x, q.y, q.z]
+    }
+
+    /// Joint velocities (action order), rad/s.
+    pub fn joint_velocities(&self) -> [f32; ACT_DIM] {
+        self.qd
     }
 
     /// The robot's handles and frames.
