@@ -14,6 +14,9 @@
       Success / fall / final distance of the shipped ppo and ppo-ln policies in ManiSkill (from the
       `ms.py eval` files in out/) and in our world on the same goals, stochastic and mean actions.
 
+  python bench/maniskill/compare.py speed [--world JSON]
+      µs per control step of our world under the hold policy, against the shipped world in the same run.
+
 --world is passed to the Rust example (e.g. '{"joint_model": "multibody"}', '{"clamp_targets": true}',
 '{"solver_iterations": 8}'); see sim-proc/examples/replay.rs.
 """
@@ -196,6 +199,39 @@ def cmd_onestep(args):
     print(f"mean base velocity error per step (ours - ManiSkill), world xyz: {np.round(err_v.mean(0), 4).tolist()}")
     err_q = np.array([np.array(o["steps"][1]["qpos"]) - np.array(ref["qpos"]) for o, (_, ref) in zip(ours, singles)])
     print("qpos RMS error per joint: " + " ".join(f"{n}={v:.4f}" for n, v in zip(JOINTS, np.sqrt((err_q ** 2).mean(0)))))
+    # joint-velocity error of each leg's joints, split by whether that foot touches the ground in
+    # ManiSkill before the step (stance) or not (swing): drive error shows in swing, contact error in stance
+    err_qd = np.array([np.array(o["steps"][1]["qvel"]) - np.array(ref["qvel"]) for o, (_, ref) in zip(ours, singles)])
+    print("qvel RMS error per joint: " + " ".join(f"{n}={v:.3f}" for n, v in zip(JOINTS, np.sqrt((err_qd ** 2).mean(0)))))
+    stance = []
+    for (s, ref), t_prev in zip(singles, [None] + [r for _, r in singles[:-1]]):
+        stance.append(np.array(t_prev["foot_forces"]) > 1.0 if t_prev is not None else np.zeros(4, bool))
+    stance = np.array(stance)
+    for leg in range(4):
+        cols = [leg, 4 + leg, 8 + leg]
+        e_st = err_qd[stance[:, leg]][:, cols]
+        e_sw = err_qd[~stance[:, leg]][:, cols]
+        rms = lambda e: float(np.sqrt((e ** 2).mean())) if e.size else float("nan")  # noqa: E731
+        print(f"leg {JOINTS[leg][:2]}: qvel RMS error stance {rms(e_st):.3f} ({len(e_st)} steps), swing {rms(e_sw):.3f} ({len(e_sw)})")
+    # foot contact (> 1 N) after the step: how often the two simulators disagree, and the joint-velocity
+    # error of that leg when they agree and when they do not
+    c_ms = np.array([np.array(ref["foot_forces"]) > 1.0 for _, ref in singles])
+    c_us = np.array([np.array(o["steps"][1]["foot_forces"]) > 1.0 for o in ours])
+    agree = c_ms == c_us
+    leg_err = np.stack([np.sqrt((err_qd[:, [k, 4 + k, 8 + k]] ** 2).mean(1)) for k in range(4)], 1)
+    print(f"foot contact after the step: ManiSkill {c_ms.mean() * 100:.1f} %, ours {c_us.mean() * 100:.1f} % of "
+          f"foot-steps; disagree {100 - agree.mean() * 100:.1f} % (ManiSkill only {(c_ms & ~c_us).mean() * 100:.1f} %, "
+          f"ours only {(~c_ms & c_us).mean() * 100:.1f} %); leg qvel RMS error where they agree "
+          f"{np.sqrt((leg_err[agree] ** 2).mean()):.3f}, disagree {np.sqrt((leg_err[~agree] ** 2).mean()):.3f}")
+    # joint-velocity error where ManiSkill ends the step at a joint limit (within 0.01 rad) or not
+    q_next = np.array([ref["qpos"] for _, ref in singles])
+    at_limit = (np.abs(q_next - LIMITS[:, 0]) < 0.01) | (np.abs(q_next - LIMITS[:, 1]) < 0.01)
+    for name, mask in [("at a limit", at_limit), ("inside", ~at_limit)]:
+        print(f"qvel RMS error, joint-steps {name} in ManiSkill after the step: "
+              f"{np.sqrt((err_qd[mask] ** 2).mean()):.3f} ({mask.mean() * 100:.1f} % of joint-steps)")
+    kfe_front = at_limit[:, 8:10]
+    print(f"front KFE at a limit {kfe_front.mean() * 100:.1f} % of steps; their qvel RMS error there "
+          f"{np.sqrt((err_qd[:, 8:10][kfe_front] ** 2).mean()):.3f}, elsewhere {np.sqrt((err_qd[:, 8:10][~kfe_front] ** 2).mean()):.3f}")
     # how far past the limits each simulator lets the joints go, one step from the same state
     ov_o = np.array([over_limits(o["steps"][1:])[0] for o in ours])
     ov_t = np.array([over_limits([ref])[0] for _, ref in singles])
@@ -231,14 +267,25 @@ def cmd_success(args):
         print(f"{r[0]:<8} {r[1]:<7} {r[2]:>4} | {r[3]:>10.3f} {r[4]:>8.3f} {r[5]:>8.3f} | {r[6]:>11.3f} {r[7]:>8.3f} {r[8]:>8.3f}")
 
 
+def cmd_speed(args):
+    world = json.loads(args.world)
+    rows = {"shipped": [], "this": []}
+    for _ in range(3):  # interleaved, so load from other work on the host hits both alike
+        rows["shipped"].append(rust({"time_hold_steps": 3000}, {})["us_per_control_step"])
+        rows["this"].append(rust({"time_hold_steps": 3000}, world)["us_per_control_step"])
+    s, t = min(rows["shipped"]), min(rows["this"])
+    print(f"world {world}: {t:.0f} µs per control step ({1e6 / t:.0f}/s), shipped world {s:.0f} µs ({1e6 / s:.0f}/s);"
+          f" cost ×{t / s:.2f}")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("cmd", choices=["trajectories", "onestep", "success"])
+    p.add_argument("cmd", choices=["trajectories", "onestep", "success", "speed"])
     p.add_argument("--world", default="{}", help="JSON world knobs for our side")
     p.add_argument("--policy-episodes", type=int, default=5)
     p.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
-    {"trajectories": cmd_trajectories, "onestep": cmd_onestep, "success": cmd_success}[args.cmd](args)
+    {"trajectories": cmd_trajectories, "onestep": cmd_onestep, "success": cmd_success, "speed": cmd_speed}[args.cmd](args)
 
 
 if __name__ == "__main__":

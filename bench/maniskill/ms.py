@@ -53,7 +53,7 @@ def _stub_render_material():
     sapien.wrapper.urdf_loader.RenderMaterial = RenderMaterial
 
 
-def make_env():
+def make_env(sim_config=None):
     if "MS_ASSET_DIR" not in os.environ:
         sys.exit("set MS_ASSET_DIR to a folder whose data/robots/anymal_c holds ManiSkill-ANYmalC v0.1.1")
     _stub_render_material()
@@ -61,15 +61,16 @@ def make_env():
     import mani_skill.envs  # noqa: F401  (registers the tasks)
 
     env = gym.make("AnymalC-Reach-v1", num_envs=1, sim_backend="physx_cpu", render_backend="none",
-                   render_mode=None, obs_mode="state", control_mode="pd_joint_delta_pos")
+                   render_mode=None, obs_mode="state", control_mode="pd_joint_delta_pos",
+                   **({"sim_config": sim_config} if sim_config else {}))
     return env
 
 
 class Reach:
     """One AnymalC-Reach-v1 env with state get/set and per-step records."""
 
-    def __init__(self):
-        self.env = make_env()
+    def __init__(self, sim_config=None):
+        self.env = make_env(sim_config)
         self.u = self.env.unwrapped
         self.robot = self.u.agent.robot
         names = [j.name for j in self.robot.get_active_joints()]
@@ -227,8 +228,12 @@ def main():
     e.add_argument("--seed0", type=int, default=0)
     e.add_argument("--record", action="store_true")
     e.add_argument("--out", required=True)
+    for q in (r, e):
+        q.add_argument("--sim-config", default=None,
+                       help='ManiSkill SimConfig overrides as JSON, e.g. \'{"scene_config": '
+                            '{"solver_position_iterations": 32, "solver_velocity_iterations": 4}}\'')
     args = p.parse_args()
-    reach = Reach()
+    reach = Reach(json.loads(args.sim_config) if args.sim_config else None)
     if args.cmd == "replay":
         with open(args.request) as f:
             result = replay(reach, json.load(f))

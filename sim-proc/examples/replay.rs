@@ -15,6 +15,7 @@
 //! * either `episodes`: a list of `{init, goal, actions, stop_on_terminate}` with `init` =
 //!   `{base_pos, base_quat [w,x,y,z], base_linvel, base_angvel, qpos, qvel}` (ManiSkill's conventions:
 //!   linear velocity of the base link's COM, world frame) — each episode starts from that state;
+//! * or `time_hold_steps`: n — time n hold-policy control steps (µs per step, best of 3);
 //! * or `policy`: `{checkpoint, layer_norm, mean_actions, seed, goals: [[x, y], …], record}` — one
 //!   episode per goal from the standing keyframe, actions from the checkpoint's actor (its mean, or
 //!   samples from our rng), with per-episode success, fall and final distance, and the actions taken.
@@ -249,12 +250,36 @@ fn evaluate(task: &mut QuadrupedReach, knobs: &Knobs, p: &Value) -> Result<Value
     }))
 }
 
+/// µs per control step under the hold policy with a reset every 200 steps (what `cargo bench -p sim-proc`
+/// times for the task's own settings), for comparing world settings; best of 3 runs of `n` steps.
+fn time_hold(task: &mut QuadrupedReach, knobs: &Knobs, n: u64) -> Value {
+    let mut rng = rng_for(0, Role::Sim, 0);
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        task.reset(&mut rng);
+        knobs.apply(task);
+        let t0 = std::time::Instant::now();
+        for i in 0..n {
+            let a = task.hold_action();
+            let r = task.step(&a);
+            if r.terminated || r.truncated || (i + 1) % 200 == 0 {
+                task.reset(&mut rng);
+                knobs.apply(task);
+            }
+        }
+        best = best.min(t0.elapsed().as_secs_f64() * 1e6 / n as f64);
+    }
+    json!({ "us_per_control_step": best, "control_steps_per_s": 1e6 / best })
+}
+
 fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let input = args.first().ok_or("usage: replay request.json [out.json]")?;
     let request: Value = serde_json::from_str(&std::fs::read_to_string(input)?)?;
     let (mut task, knobs) = build(request.get("world").unwrap_or(&Value::Null))?;
-    let result = if let Some(p) = request.get("policy") {
+    let result = if let Some(n) = request.get("time_hold_steps").and_then(Value::as_u64) {
+        time_hold(&mut task, &knobs, n)
+    } else if let Some(p) = request.get("policy") {
         evaluate(&mut task, &knobs, p)?
     } else {
         let episodes =
