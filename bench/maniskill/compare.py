@@ -62,13 +62,14 @@ def rust(request, world):
 
 
 _reach = None
+MS_SIM_CONFIG = None  # ManiSkill SimConfig overrides (--ms-sim-config)
 
 
 def maniskill():
     global _reach
     if _reach is None:
         import ms
-        _reach = ms.Reach()
+        _reach = ms.Reach(MS_SIM_CONFIG)
     return _reach
 
 
@@ -253,18 +254,22 @@ def cmd_success(args):
             eps = m["episodes"][: args.episodes]
             goals = [e["goal"] for e in eps]
             req = {"policy": {"checkpoint": str(ROOT / f"checkpoints/quadruped-reach/{ck}.safetensors"),
-                              "layer_norm": ln, "mean_actions": mode == "mean", "seed": 0, "goals": goals}}
+                              "layer_norm": ln, "mean_actions": mode == "mean", "seed": 0, "goals": goals,
+                              "record": True}}
             o = rust(req, world)
+            ov = np.concatenate([over_limits(e["trajectory"]) for e in o["episodes"]])
             n = len(eps)
             ms_s = sum(e["success"] for e in eps) / n
             ms_f = sum(e["fail"] for e in eps) / n
             ms_d = sum(e["final_distance"] for e in eps) / n
-            rows.append((ck, mode, n, ms_s, ms_f, ms_d, o["success_rate"], o["fall_rate"], o["mean_final_distance"]))
+            rows.append((ck, mode, n, ms_s, ms_f, ms_d, o["success_rate"], o["fall_rate"], o["mean_final_distance"],
+                         ov.max(), (ov > 0.05).mean() * 100))
     print(f"world {world}; same goals (ManiSkill seeds 0..N-1) in both")
     print(f"{'policy':<8} {'actions':<7} {'N':>4} | {'MS success':>10} {'MS fall':>8} {'MS dist':>8} | "
-          f"{'our success':>11} {'our fall':>8} {'our dist':>8}")
+          f"{'our success':>11} {'our fall':>8} {'our dist':>8} | our joints past limits: max, % > 0.05 rad")
     for r in rows:
-        print(f"{r[0]:<8} {r[1]:<7} {r[2]:>4} | {r[3]:>10.3f} {r[4]:>8.3f} {r[5]:>8.3f} | {r[6]:>11.3f} {r[7]:>8.3f} {r[8]:>8.3f}")
+        print(f"{r[0]:<8} {r[1]:<7} {r[2]:>4} | {r[3]:>10.3f} {r[4]:>8.3f} {r[5]:>8.3f} | {r[6]:>11.3f} {r[7]:>8.3f} {r[8]:>8.3f}"
+              f" | {r[9]:.3f} rad, {r[10]:.2f} %")
 
 
 def cmd_speed(args):
@@ -284,7 +289,11 @@ def main():
     p.add_argument("--world", default="{}", help="JSON world knobs for our side")
     p.add_argument("--policy-episodes", type=int, default=5)
     p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--ms-sim-config", default=None,
+                   help="ManiSkill SimConfig overrides as JSON for the ManiSkill side of trajectories/onestep")
     args = p.parse_args()
+    global MS_SIM_CONFIG
+    MS_SIM_CONFIG = json.loads(args.ms_sim_config) if args.ms_sim_config else None
     {"trajectories": cmd_trajectories, "onestep": cmd_onestep, "success": cmd_success, "speed": cmd_speed}[args.cmd](args)
 
 

@@ -20,7 +20,7 @@ use criterion::Criterion;
 use rand::RngExt;
 use sim_proc::Env;
 use sim_proc::robot::JointModel;
-use sim_proc::tasks::{PushCube, Task, TransportBox, push_cube, transport_box};
+use sim_proc::tasks::{PushCube, QuadrupedReach, Task, TransportBox, push_cube, quadruped_reach, transport_box};
 use sim_proc::world::WorldSettings;
 use std::path::Path;
 
@@ -32,9 +32,26 @@ fn env(model: JointModel) -> Env {
     Env::with_joint_model(&task, &ScenarioConfig::default(), model).expect("quadruped world")
 }
 
+/// The quadruped with impulse joints and its candidate ManiSkill-matched solver settings (issue 22).
+fn matched_env() -> Env {
+    let task = QuadrupedReach::with_settings(
+        quadruped_reach::URDF,
+        Path::new(quadruped_reach::URDF_PATH),
+        JointModel::Impulse,
+        &quadruped_reach::MANISKILL_MATCHED_SOLVER,
+        200,
+    )
+    .expect("quadruped world");
+    Env::from_task(Task::QuadrupedReach(Box::new(task)), TaskName::QuadrupedReach, &ScenarioConfig::default())
+        .expect("quadruped world")
+}
+
 /// Hold-policy control steps, resetting every 200 (the episode length) as training does.
 fn bench_model(c: &mut Criterion, name: &'static str, model: JointModel) {
-    let mut env = env(model);
+    bench_env(c, name, env(model));
+}
+
+fn bench_env(c: &mut Criterion, name: &'static str, mut env: Env) {
     let mut rng = rng_for(0, Role::Sim, 0);
     env.reset(&mut rng);
     let mut steps = 0u32;
@@ -174,6 +191,7 @@ fn main() {
         .measurement_time(Duration::from_secs(6));
     bench_model(&mut c, "quadruped_reach/hold/impulse", JointModel::Impulse);
     bench_model(&mut c, "quadruped_reach/hold/multibody", JointModel::Multibody);
+    bench_env(&mut c, "quadruped_reach/hold/impulse-matched", matched_env());
     for (name, task, build, policy) in MANIPULATION {
         bench_task(&mut c, name, task, build, policy);
     }
@@ -183,6 +201,7 @@ fn main() {
     let us = |name: &str| median(samples.iter().filter(|(n, _)| *n == name).map(|(_, v)| *v).collect());
     let impulse = us("quadruped_reach/hold/impulse");
     let multibody = us("quadruped_reach/hold/multibody");
+    let matched = us("quadruped_reach/hold/impulse-matched");
     println!("\nquadruped-reach, hold policy, one world, one core (median of criterion samples)");
     println!("{:<34} {:>14} {:>16} {:>12}", "engine", "µs/ctrl step", "ctrl steps/s", "vs MuJoCo");
     let mj = mujoco_baseline();
@@ -195,6 +214,15 @@ fn main() {
             impulse,
             1e6 / impulse,
             ratio(impulse)
+        );
+    }
+    if matched.is_finite() {
+        println!(
+            "{:<34} {:>14.1} {:>16.0} {:>12}",
+            "rapier 0.36, impulse, matched",
+            matched,
+            1e6 / matched,
+            ratio(matched)
         );
     }
     if multibody.is_finite() {

@@ -7,10 +7,12 @@
 //! ```
 //!
 //! The request is one JSON object:
-//! * `world` (optional): `joint_model` ("impulse" | "multibody"), `solver_iterations`,
+//! * `world` (optional): `preset` ("task": the task's settings, default; "matched": its candidate
+//!   ManiSkill-matched settings), `joint_model` ("impulse" | "multibody"), `solver_iterations`,
 //!   `internal_pgs_iterations`, `stabilization_iterations` (defaults: the task's), `clamp_targets`
 //!   (clip each drive target to its joint's limits), `foot_friction` (the foot material; ManiSkill 2.0),
-//!   `contact_hz`, `contact_damping_ratio` (rapier's contact softness), `warmstart_coefficient`,
+//!   `contact_hz`, `contact_damping_ratio` (rapier's contact softness), `warmstart_coefficient`, `max_corrective_velocity` (rapier's cap on the
+//!   bias velocity that pushes contacts and joint limits back, default 3 m/s or rad/s),
 //!   `joint_hz`, `joint_damping_ratio` (softness of the impulse joints' constraints and limits).
 //! * either `episodes`: a list of `{init, goal, actions, stop_on_terminate}` with `init` =
 //!   `{base_pos, base_quat [w,x,y,z], base_linvel, base_angvel, qpos, qvel}` (ManiSkill's conventions:
@@ -28,7 +30,8 @@ use rapier3d::prelude::*;
 use serde_json::{Value, json};
 use sim_proc::robot::JointModel;
 use sim_proc::tasks::quadruped_reach::{
-    self, ACT_DIM, ACTION_SCALE, JOINT_NAMES, QuadrupedReach, RobotState, SOLVER, STANDING_HEIGHT, STANDING_QPOS,
+    self, ACT_DIM, ACTION_SCALE, JOINT_NAMES, MANISKILL_MATCHED_SOLVER, QuadrupedReach, RobotState, SOLVER,
+    STANDING_HEIGHT, STANDING_QPOS,
 };
 use sim_proc::world::WorldSettings;
 
@@ -69,11 +72,18 @@ fn build(world: &Value) -> Result<(QuadrupedReach, Knobs), Error> {
         other => return Err(format!("unknown joint_model {other}").into()),
     };
     let int = |key: &str, default: usize| world.get(key).and_then(Value::as_u64).map_or(default, |x| x as usize);
+    let base = match world.get("preset").and_then(Value::as_str).unwrap_or("task") {
+        "task" => SOLVER,
+        "matched" => MANISKILL_MATCHED_SOLVER,
+        other => return Err(format!("unknown preset {other} (task | matched)").into()),
+    };
+    let float = |key: &str| world.get(key).and_then(Value::as_f64).map(|x| x as f32);
     let settings = WorldSettings {
-        solver_iterations: int("solver_iterations", SOLVER.solver_iterations),
-        internal_pgs_iterations: int("internal_pgs_iterations", SOLVER.internal_pgs_iterations),
-        stabilization_iterations: int("stabilization_iterations", SOLVER.stabilization_iterations),
-        ..SOLVER
+        solver_iterations: int("solver_iterations", base.solver_iterations),
+        internal_pgs_iterations: int("internal_pgs_iterations", base.internal_pgs_iterations),
+        stabilization_iterations: int("stabilization_iterations", base.stabilization_iterations),
+        max_corrective_velocity: float("max_corrective_velocity").unwrap_or(base.max_corrective_velocity),
+        ..base
     };
     let mut task = QuadrupedReach::with_settings(
         quadruped_reach::URDF,
@@ -86,7 +96,6 @@ fn build(world: &Value) -> Result<(QuadrupedReach, Knobs), Error> {
         task.set_foot_friction(mu as f32);
     }
     let clamp_targets = world.get("clamp_targets").and_then(Value::as_bool).unwrap_or(false);
-    let float = |key: &str| world.get(key).and_then(Value::as_f64).map(|x| x as f32);
     let params = &mut task.world_mut().params;
     if let Some(hz) = float("contact_hz") {
         params.contact_softness.natural_frequency = hz;

@@ -107,7 +107,15 @@ pub struct WorldSettings {
     pub stabilization_iterations: usize,
     /// Friction of the ground's material (ManiSkill default 0.3).
     pub ground_friction: f32,
+    /// Cap on the bias velocity (m/s, rad/s) with which rapier pushes penetrating contacts and violated
+    /// joint limits back (its `normalized_max_corrective_velocity`, default 3). PhysX articulations
+    /// hold their limits hard; at 3 rad/s a limit overshoot recovers by at most 0.03 rad per 10 ms step
+    /// while a drive keeps pushing past it.
+    pub max_corrective_velocity: f32,
 }
+
+/// rapier's default [`WorldSettings::max_corrective_velocity`].
+pub const RAPIER_MAX_CORRECTIVE_VELOCITY: f32 = 3.0;
 
 impl Default for WorldSettings {
     fn default() -> Self {
@@ -117,6 +125,7 @@ impl Default for WorldSettings {
             internal_pgs_iterations: 1,
             stabilization_iterations: 1,
             ground_friction: 0.3,
+            max_corrective_velocity: RAPIER_MAX_CORRECTIVE_VELOCITY,
         }
     }
 }
@@ -146,6 +155,7 @@ impl World {
             num_solver_iterations: settings.solver_iterations,
             num_internal_pgs_iterations: settings.internal_pgs_iterations,
             num_internal_stabilization_iterations: settings.stabilization_iterations,
+            normalized_max_corrective_velocity: settings.max_corrective_velocity,
             ..Default::default()
         };
         let ground_body = state.bodies.insert(RigidBodyBuilder::fixed());

@@ -142,6 +142,7 @@ pub const SOLVER: WorldSettings = WorldSettings {
     internal_pgs_iterations: 16,
     stabilization_iterations: 1,
     ground_friction: DEFAULT_FRICTION,
+    max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
 
 /// The Panda SRDF's `disable_collisions` pairs (`mani_skill/assets/robots/panda/panda_v2.srdf`, 38

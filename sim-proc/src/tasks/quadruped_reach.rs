@@ -2,6 +2,11 @@
 //!
 //! Walk the robot's base to within 0.35 m of a goal 2–3 m ahead within 200 control steps (10 s),
 //! without the base touching anything. 35 observations, 12 delta-position actions.
+//!
+//! Dynamics against the real ManiSkill3 task (issue 22, `bench/maniskill/`): masses, inertias, collider
+//! shapes, materials, observation, reward and reset match; the impulse joints of [`SOLVER`] respond to
+//! their drives more slowly than PhysX's articulation and overshoot their limits (see
+//! [`MANISKILL_MATCHED_SOLVER`] for the candidate fix and its cost).
 
 use std::path::Path;
 
@@ -72,7 +77,20 @@ pub const SOLVER: WorldSettings = WorldSettings {
     internal_pgs_iterations: 2,
     stabilization_iterations: 0,
     ground_friction: DEFAULT_FRICTION,
+    max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
+
+/// Candidate settings closer to ManiSkill's dynamics (issue 22; `bench/maniskill/README.md`), not yet the
+/// task's: measured against the real AnymalC-Reach-v1 from identical states, [`SOLVER`]'s impulse joints
+/// are under-converged (a +1 action moves a hip joint in the air up to 38 % less than PhysX does in one
+/// control step) and let joints go up to 0.8 rad past their limits in closed loop, because rapier caps
+/// the bias that pushes a limit back at 3 rad/s. Eight PGS passes per iteration bring the drive
+/// response within 3 % of PhysX and lifting the cap keeps limits within 0.06 rad; the joint-velocity
+/// error of one control step from ManiSkill's states falls from 1.10 to 0.82 rad/s RMS (multibody:
+/// 0.59), at ≈ 1.8× the cost per step. Switching to it changes the world the shipped policies were
+/// trained in (their success here drops from 0.97–1.0 to 0.77–0.94), so it waits for a retrain.
+pub const MANISKILL_MATCHED_SOLVER: WorldSettings =
+    WorldSettings { internal_pgs_iterations: 8, max_corrective_velocity: 100.0, ..SOLVER };
 
 const LEGS: [&str; 4] = ["LF", "RF", "LH", "RH"];
 

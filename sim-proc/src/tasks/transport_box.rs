@@ -164,6 +164,7 @@ pub const SOLVER: WorldSettings = WorldSettings {
     internal_pgs_iterations: 64,
     stabilization_iterations: 1,
     ground_friction: DEFAULT_FRICTION,
+    max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
 
 /// ManiSkill's self-collision groups (`g1_upper_body.py` `_after_init`, `tasks.md` §4.2): links that share
