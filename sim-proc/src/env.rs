@@ -325,6 +325,14 @@ impl Env {
         }
     }
 
+    /// The quadruped task, mutable (e.g. for [`QuadrupedReach::set_state`]), if that is the task.
+    pub fn quadruped_mut(&mut self) -> Option<&mut QuadrupedReach> {
+        match &mut self.task {
+            Task::QuadrupedReach(q) => Some(q),
+            _ => None,
+        }
+    }
+
     /// The push-cube task, if that is the task.
     pub fn push_cube(&self) -> Option<&PushCube> {
         match &self.task {

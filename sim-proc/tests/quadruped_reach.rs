@@ -324,3 +324,43 @@ fn robot_errors_name_file_and_element() {
     let msg = e.to_string();
     assert!(msg.contains("floating.urdf") && msg.contains("joint \"LF_HAA\"") && msg.contains("Floating"), "{msg}");
 }
+
+/// `set_state` (the cross-simulator harness's entry point) reproduces a moving robot: a world set to
+/// another's mid-episode state (poses, base-link velocities, joint velocities) takes the next steps as
+/// that world does, up to the contact and joint warm-start impulses a state copy cannot carry.
+#[test]
+fn set_state_reproduces_a_moving_robot() {
+    use sim_proc::tasks::quadruped_reach::RobotState;
+    for model in [JointModel::Impulse, JointModel::Multibody] {
+        let mut a = Env::with_joint_model(&task(), &ScenarioConfig::default(), model).unwrap();
+        let mut b = Env::with_joint_model(&task(), &ScenarioConfig::default(), model).unwrap();
+        let actions = random_actions(&mut rng_for(21, Role::Learner, 0), 33);
+        a.reset(&mut rng_for(3, Role::Sim, 0));
+        for act in &actions[..30] {
+            a.step(act);
+        }
+        let qa = quad(&a);
+        let [w, x, y, z] = qa.base_quaternion();
+        let (v, om) = qa.base_velocity();
+        let state = RobotState {
+            base_pose: Pose::from_parts(Vector::from(qa.base_position()), Rotation::from_xyzw(x, y, z, w)),
+            base_linvel: Vector::from(v),
+            base_angvel: Vector::from(om),
+            qpos: qa.joint_positions(),
+            qvel: qa.joint_velocities(),
+        };
+        let goal = qa.goal();
+        b.reset(&mut rng_for(4, Role::Sim, 0));
+        b.quadruped_mut().expect("quadruped task").set_state(&state, goal);
+        // Forward kinematics re-places the links exactly on their joints; the copied robot's impulse joints
+        // held them to within float rounding.
+        let obs_err = a.obs()[..30].iter().zip(&b.obs()[..30]).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
+        assert!(obs_err < 1e-4, "{model:?}: observation of the copied state off by {obs_err}");
+        for act in &actions[30..] {
+            a.step(act);
+            b.step(act);
+        }
+        let err = a.joint_positions().iter().zip(b.joint_positions()).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
+        assert!(err < 0.03, "{model:?}: joints {err} rad apart after 3 steps from the copied state");
+    }
+}
