@@ -263,13 +263,13 @@ def cmd_success(args):
             ms_f = sum(e["fail"] for e in eps) / n
             ms_d = sum(e["final_distance"] for e in eps) / n
             rows.append((ck, mode, n, ms_s, ms_f, ms_d, o["success_rate"], o["fall_rate"], o["mean_final_distance"],
-                         ov.max(), (ov > 0.05).mean() * 100))
+                         ov.max(), (ov > 0.05).mean() * 100, sum(e["diverged"] for e in o["episodes"])))
     print(f"world {world}; same goals (ManiSkill seeds 0..N-1) in both")
     print(f"{'policy':<8} {'actions':<7} {'N':>4} | {'MS success':>10} {'MS fall':>8} {'MS dist':>8} | "
-          f"{'our success':>11} {'our fall':>8} {'our dist':>8} | our joints past limits: max, % > 0.05 rad")
+          f"{'our success':>11} {'our fall':>8} {'our dist':>8} | our joints past limits: max, % > 0.05 rad | diverged")
     for r in rows:
         print(f"{r[0]:<8} {r[1]:<7} {r[2]:>4} | {r[3]:>10.3f} {r[4]:>8.3f} {r[5]:>8.3f} | {r[6]:>11.3f} {r[7]:>8.3f} {r[8]:>8.3f}"
-              f" | {r[9]:.3f} rad, {r[10]:.2f} %")
+              f" | {r[9]:.3f} rad, {r[10]:.2f} % | {r[11]}")
 
 
 def cmd_speed(args):

@@ -243,7 +243,10 @@ fn evaluate(task: &mut QuadrupedReach, knobs: &Knobs, p: &Value) -> Result<Value
         falls += fail as u32;
         let d = task.reward_terms().distance;
         dist_sum += d as f64;
-        let mut e = json!({ "goal": goal, "success": success, "fail": fail, "steps": n, "final_distance": d });
+        let mut e = json!({
+            "goal": goal, "success": success, "fail": fail, "diverged": task.diverged(), "steps": n, "final_distance": d,
+            "final_base_z": task.base_position()[2],
+        });
         if keep {
             e["actions"] = json!(actions);
             e["trajectory"] = json!(steps);
