@@ -2,6 +2,11 @@
 //!
 //! Walk the robot's base to within 0.35 m of a goal 2–3 m ahead within 200 control steps (10 s),
 //! without the base touching anything. 35 observations, 12 delta-position actions.
+//!
+//! Dynamics against the real ManiSkill3 task (issue 22, `bench/maniskill/`): masses, inertias, collider
+//! shapes, materials, observation, reward and reset match; the impulse joints of [`SOLVER`] respond to
+//! their drives more slowly than PhysX's articulation and overshoot their limits (see
+//! [`MANISKILL_MATCHED_SOLVER`] for the candidate fix and its cost).
 
 use std::path::Path;
 
@@ -72,7 +77,20 @@ pub const SOLVER: WorldSettings = WorldSettings {
     internal_pgs_iterations: 2,
     stabilization_iterations: 0,
     ground_friction: DEFAULT_FRICTION,
+    max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
+
+/// Candidate settings closer to ManiSkill's dynamics (issue 22; `bench/maniskill/README.md`), not yet the
+/// task's: measured against the real AnymalC-Reach-v1 from identical states, [`SOLVER`]'s impulse joints
+/// are under-converged (a +1 action moves a hip joint in the air up to 38 % less than PhysX does in one
+/// control step) and let joints go up to 0.8 rad past their limits in closed loop, because rapier caps
+/// the bias that pushes a limit back at 3 rad/s. Eight PGS passes per iteration bring the drive
+/// response within 3 % of PhysX and lifting the cap keeps limits within 0.06 rad; the joint-velocity
+/// error of one control step from ManiSkill's states falls from 1.10 to 0.82 rad/s RMS (multibody:
+/// 0.59), at ≈ 1.8× the cost per step. Switching to it changes the world the shipped policies were
+/// trained in (their success here drops from 0.97–1.0 to 0.77–0.94), so it waits for a retrain.
+pub const MANISKILL_MATCHED_SOLVER: WorldSettings =
+    WorldSettings { internal_pgs_iterations: 8, max_corrective_velocity: 100.0, ..SOLVER };
 
 const LEGS: [&str; 4] = ["LF", "RF", "LH", "RH"];
 
@@ -83,6 +101,21 @@ pub struct ResetOptions {
     pub base_pose: Option<Pose>,
     /// Use this goal (x, y) instead of the drawn one (the draw still happens, so the rng advances alike).
     pub goal: Option<[f32; 2]>,
+}
+
+/// A full robot state for [`QuadrupedReach::set_state`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotState {
+    /// Base frame pose (world).
+    pub base_pose: Pose,
+    /// Linear velocity of the base link's COM (ManiSkill's `root_linear_velocity`), world, m/s.
+    pub base_linvel: Vector,
+    /// Base angular velocity, world, rad/s.
+    pub base_angvel: Vector,
+    /// Joint positions, action order, rad.
+    pub qpos: [f32; ACT_DIM],
+    /// Joint velocities, action order, rad/s.
+    pub qvel: [f32; ACT_DIM],
 }
 
 /// The terms of the dense reward (`tasks.md` §2.7), as computed for the last step.
@@ -163,6 +196,7 @@ pub struct QuadrupedReach {
     terms: RewardTerms,
     base_force: f32,
     diverged: bool,
+    foot_friction: f32,
 }
 
 impl QuadrupedReach {
@@ -178,7 +212,18 @@ impl QuadrupedReach {
         joint_model: JointModel,
         max_episode_steps: u32,
     ) -> Result<Self, SimError> {
-        let mut world = World::new(&SOLVER);
+        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    }
+
+    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
+    pub fn with_settings(
+        urdf: &str,
+        source: &Path,
+        joint_model: JointModel,
+        settings: &WorldSettings,
+        max_episode_steps: u32,
+    ) -> Result<Self, SimError> {
+        let mut world = World::new(settings);
         let feet_names: Vec<String> = LEGS.iter().map(|l| format!("{l}_FOOT")).collect();
         let friction: Vec<(&str, f32)> = feet_names.iter().map(|n| (n.as_str(), FOOT_FRICTION)).collect();
         let root_pose = standing_pose();
@@ -234,6 +279,7 @@ impl QuadrupedReach {
             terms: RewardTerms::default(),
             base_force: 0.0,
             diverged: false,
+            foot_friction: FOOT_FRICTION,
         };
         task.apply_world_effects();
         task.observe();
@@ -250,6 +296,11 @@ impl QuadrupedReach {
     fn apply_world_effects(&mut self) {
         let e = &self.effects;
         self.world.set_ground_friction(e.ground_friction.unwrap_or(DEFAULT_FRICTION));
+        if self.foot_friction != FOOT_FRICTION {
+            for &f in &self.feet {
+                self.world.friction.set_material(&mut self.world.state.colliders, f, self.foot_friction);
+            }
+        }
         for (g, &s) in self.gains.iter_mut().zip(&e.motor_strength) {
             *g = DRIVE_GAINS.scaled(s);
         }
@@ -267,6 +318,15 @@ impl QuadrupedReach {
         if body.mass_properties().local_mprops != mass {
             body.set_additional_mass_properties(mass, false);
             body.recompute_mass_properties_from_colliders(&self.world.state.colliders);
+        }
+    }
+
+    /// Give the feet another material friction coefficient (ManiSkill's is [`FOOT_FRICTION`]), for
+    /// sensitivity studies; it holds across resets.
+    pub fn set_foot_friction(&mut self, coefficient: f32) {
+        self.foot_friction = coefficient;
+        for &f in &self.feet {
+            self.world.friction.set_material(&mut self.world.state.colliders, f, coefficient);
         }
     }
 
@@ -299,6 +359,23 @@ impl QuadrupedReach {
         self.diverged = false;
         self.observe();
         &self.obs
+    }
+
+    /// Put the robot into an arbitrary state (another simulator's, for side-by-side replays): base frame
+    /// pose, base-link velocities as ManiSkill reports them (linear at the base link's COM, angular;
+    /// world frame), joint positions and velocities (action order) and the goal. Drive targets become
+    /// the joint positions (ManiSkill's controller reset); the step counter restarts at 0.
+    pub fn set_state(&mut self, state: &RobotState, goal: [f32; 2]) {
+        let com = state.base_pose.rotation * Vector::from(BASE_LINK_COM);
+        let origin_linvel = state.base_linvel - state.base_angvel.cross(com);
+        self.robot.place(&mut self.world, state.base_pose, &state.qpos);
+        self.robot.set_velocities(&mut self.world, origin_linvel, state.base_angvel, &state.qvel);
+        self.targets = state.qpos;
+        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        self.goal = goal;
+        self.elapsed = 0;
+        self.diverged = false;
+        self.observe();
     }
 
     /// One control step with an action already through the scenario (clipped again here): target =
@@ -473,6 +550,29 @@ impl QuadrupedReach {
     /// The world (read-only), for diagnostics.
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// The world, mutable, for experiments on its physics (joint softness, solver parameters). Changes
+    /// to the evolving state are undone by the next reset, which restores the initial snapshot.
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// Base linear velocity at the base link's COM and angular velocity, world (observation 24..30).
+    pub fn base_velocity(&self) -> ([f32; 3], [f32; 3]) {
+        let o = &self.obs;
+        ([o[24], o[25], o[26]], [o[27], o[28], o[29]])
+    }
+
+    /// Base orientation as a quaternion [w, x, y, z].
+    pub fn base_quaternion(&self) -> [f32; 4] {
+        let q = self.world.state.bodies[self.base].rotation();
+        [q.w, q.x, q.y, q.z]
+    }
+
+    /// Joint velocities (action order), rad/s.
+    pub fn joint_velocities(&self) -> [f32; ACT_DIM] {
+        self.qd
     }
 
     /// The robot's handles and frames.
