@@ -4,17 +4,19 @@
 //!
 //! Rows are samples: the input is `B × in` row-major, every layer's output `B × out` row-major.
 //! `Y = X·Wᵀ + b` with `W` the row-major `[out, in]` weight; backward `∂W = Gᵀ·X`, `∂b = Σ_rows G`,
-//! `∂X = G·W`. Each product is a row-by-row [`matvec`] on the run's [`Isa`] (the transposes made
-//! first), not a general matrix product: faer's picks its kernels (AVX-512 or not) and blocking by the
-//! host's CPU and caches, so its bits would depend on the host (docs/determinism.md). With
-//! `Par::rayon(n)` the rows are split over threads in blocks of four, and every output element is the
-//! same dot product whatever the split, so results depend neither on the thread count nor on timing.
+//! `∂X = G·W`. The products run on our kernels of the run's [`Isa`], not as a general matrix product:
+//! faer's picks its kernels (AVX-512 or not) and blocking by the host's CPU and caches, so its bits
+//! would depend on the host (docs/determinism.md). `Y` is a [`matvec`] per row of `X`; `∂W` and `∂X`
+//! are sums of rows ([`axpy_k`]) in a fixed order: row `o` of `∂W` is `Σ_r G[r, o]·X[r, :]` over the
+//! samples `r` in order, row `r` of `∂X` is `Σ_o G[r, o]·W[o, :]` over the units `o` in order. With
+//! `Par::rayon(n)` whole output rows are split over threads, so results depend neither on the thread
+//! count nor on timing.
 
 use faer::Par;
 use rayon::prelude::*;
 
 use super::arch::LN_EPS;
-use super::kernels::{layer_norm_backward, layer_norm_forward, matvec, tanh_backward, tanh_inplace};
+use super::kernels::{axpy_k, layer_norm_backward, layer_norm_forward, matvec, tanh_backward, tanh_inplace};
 use super::mlp::Layout;
 use super::simd::Isa;
 
@@ -41,11 +43,6 @@ pub struct BatchGrads {
     g: Vec<f32>,
     gx: Vec<f32>,
     gy: Vec<f32>,
-    /// `Xᵀ`, `Gᵀ`, `Wᵀ` of the layer at hand, and zeros for a bias-free product.
-    xt: Vec<f32>,
-    gt: Vec<f32>,
-    wt: Vec<f32>,
-    zeros: Vec<f32>,
 }
 
 /// `ys[r] = W·xs[r] + b` for every row `r` of the row-major `xs` (rows of length `n`) into `ys` (rows
@@ -76,13 +73,27 @@ fn rows_matvec(isa: Isa, w: &[f32], xs: &[f32], n: usize, b: &[f32], ys: &mut [f
     }
 }
 
-/// `out = aᵀ` for the row-major `a` (`rows × cols`).
-fn transpose(a: &[f32], rows: usize, cols: usize, out: &mut Vec<f32>) {
-    out.resize(rows * cols, 0.0);
-    for (r, row) in a.chunks_exact(cols).enumerate() {
-        for (c, &v) in row.iter().enumerate() {
-            out[c * rows + r] = v;
+/// `out[i, :] = Σ_j coef[j·stride + i]·vecs[j, :]` for every row `i` of the row-major `out` (rows of
+/// `n`), the terms `j` added in order, four at a time; `vecs` is row-major with rows of `n`.
+fn sum_rows(isa: Isa, coef: &[f32], stride: usize, vecs: &[f32], n: usize, out: &mut [f32], par: Par) {
+    let terms = vecs.len() / n;
+    let row = |i: usize, y: &mut [f32]| {
+        y.fill(0.0);
+        let c = |j: usize| coef[j * stride + i];
+        let v = |j: usize| &vecs[j * n..(j + 1) * n];
+        let mut j = 0;
+        while j + 4 <= terms {
+            crate::liveness::beat();
+            axpy_k(isa, y, [c(j), c(j + 1), c(j + 2), c(j + 3)], [v(j), v(j + 1), v(j + 2), v(j + 3)]);
+            j += 4;
         }
+        for j in j..terms {
+            axpy_k(isa, y, [c(j)], [v(j)]);
+        }
+    };
+    match par {
+        Par::Rayon(_) => out.par_chunks_mut(n).enumerate().for_each(|(i, y)| row(i, y)),
+        Par::Seq => out.chunks_mut(n).enumerate().for_each(|(i, y)| row(i, y)),
     }
 }
 
@@ -159,18 +170,15 @@ pub fn backward_batch(
 ) {
     assert_eq!(grad.len(), layout.len);
     let rows = acts.rows;
-    let BatchGrads { g, gx, gy, xt, gt, wt, zeros } = scratch;
+    let BatchGrads { g, gx, gy } = scratch;
     g.clear();
     g.extend_from_slice(g_out);
     for l in (0..layout.layers.len()).rev() {
         let layer = &layout.layers[l];
         let (fi, fo) = (layer.fan_in, layer.fan_out);
         let x = if l == 0 { &acts.input[..] } else { &acts.hidden[l - 1][..] };
-        zeros.resize(fi, 0.0);
-        // ∂W = Gᵀ·X: row o is Xᵀ·(column o of G). ∂b = column sums of G.
-        transpose(x, rows, fi, xt);
-        transpose(g, rows, fo, gt);
-        rows_matvec(isa, xt, gt, rows, zeros, &mut grad[layer.weight.clone()], par);
+        // ∂W = Gᵀ·X: row o is Σ_r G[r, o]·X[r, :]. ∂b = column sums of G.
+        sum_rows(isa, g, fo, x, fi, &mut grad[layer.weight.clone()], par);
         let gb = &mut grad[layer.bias.clone()];
         gb.fill(0.0);
         for row in g.chunks_exact(fo) {
@@ -182,10 +190,19 @@ pub fn backward_batch(
             break;
         }
         // ∂X = G·W, then back through tanh (and LayerNorm) of hidden layer l − 1.
-        // Row r of ∂X is Wᵀ·(row r of G).
+        // ∂X = G·W: row r is Σ_o G[r, o]·W[o, :] (coefficients along G's row: stride 1, offset r·fo).
         gx.resize(rows * fi, 0.0);
-        transpose(&params[layer.weight.clone()], fo, fi, wt);
-        rows_matvec(isa, wt, g, fo, zeros, gx, par);
+        let w = &params[layer.weight.clone()];
+        match par {
+            Par::Rayon(_) => {
+                gx.par_chunks_mut(fi).zip(g.par_chunks(fo)).for_each(|(y, gr)| sum_rows(isa, gr, 1, w, fi, y, Par::Seq))
+            }
+            Par::Seq => {
+                for (y, gr) in gx.chunks_mut(fi).zip(g.chunks(fo)) {
+                    sum_rows(isa, gr, 1, w, fi, y, Par::Seq);
+                }
+            }
+        }
         let h = &acts.hidden[l - 1];
         gy.resize(rows * fi, 0.0);
         tanh_backward(gx, h, gy);

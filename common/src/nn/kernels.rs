@@ -158,6 +158,37 @@ fn matvec_apply_impl<S: Simd, A: RowApply, const K: usize>(
     }
 }
 
+#[inline(always)]
+fn axpy_k_impl<S: Simd, const K: usize>(y: &mut [f32], a: [f32; K], xs: [&[f32]; K]) {
+    let (n, l) = (y.len(), S::LANES);
+    for x in &xs {
+        assert_eq!(x.len(), n, "axpy_k: lengths");
+    }
+    let av: [S::V; K] = core::array::from_fn(|k| S::splat(a[k]));
+    let mut j = 0;
+    while j + l <= n {
+        let mut acc = S::load(&y[j..]);
+        for k in 0..K {
+            acc = S::fma(av[k], S::load(&xs[k][j..]), acc);
+        }
+        S::store(acc, &mut y[j..]);
+        j += l;
+    }
+    if j < n {
+        let mut acc = S::load_partial(&y[j..]);
+        for k in 0..K {
+            acc = S::fma(av[k], S::load_partial(&xs[k][j..]), acc);
+        }
+        S::store_partial(acc, &mut y[j..]);
+    }
+}
+
+multiversion!(
+    /// `y += a[0]·xs[0] + a[1]·xs[1] + …`, one multiply-add per term in order `k = 0, 1, …`, the same
+    /// bits for an element wherever it sits in the slice.
+    pub fn axpy_k[const K: usize](y: &mut [f32], a: [f32; K], xs: [&[f32]; K]) -> () = axpy_k_impl[K]
+);
+
 multiversion!(
     /// `ys[k] = W·xs[k] + b` for a row-major `W` (`b.len()` rows × `xs[k].len()` columns).
     pub fn matvec[const K: usize](w: &[f32], xs: [&[f32]; K], b: &[f32], ys: [&mut [f32]; K]) -> ()
