@@ -406,11 +406,18 @@ pub fn clear_run_dir(dir: &Path) -> anyhow::Result<()> {
     if lock.try_lock().is_err() {
         bail!("{} is in use by another streamrl run", dir.display());
     }
+    // The status record goes last: until the results are gone, the directory still says whose they were
+    // (so nobody sees the old eval.csv under a directory without its run.json).
+    let status = dir.join("run.json");
+    let mut entries = Vec::new();
     for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
         let p = e?.path();
-        if p == lock_path {
-            continue;
+        if p != lock_path && p != status {
+            entries.push(p);
         }
+    }
+    entries.extend(Some(status).filter(|s| s.exists()));
+    for p in entries {
         let r = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
         r.with_context(|| format!("removing {}", p.display()))?;
     }
