@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{pids_named, scratch, streamrl};
+use support::{deterministic_columns, pids_named, scratch, streamrl};
 
 fn config(dir: &Path, name: &str, steps: u64, learner: &str, extra: &str) -> PathBuf {
     let text = format!(
@@ -82,11 +82,6 @@ fn victim_pid(victim: &str, run_dir: &Path, rows: usize) -> i32 {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-}
-
-fn deterministic_columns(eval_csv: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(eval_csv).unwrap_or_else(|e| panic!("{}: {e}", eval_csv.display()));
-    text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
 }
 
 fn stopped_process_is_detected(victim: &str) {

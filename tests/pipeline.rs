@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use common::ipc::Namespace;
 
 mod support;
-use support::{pids_named, process_bin, scratch, streamrl};
+use support::{deterministic_columns, pids_named, process_bin, scratch, streamrl};
 
 fn bin(name: &str) -> PathBuf {
     process_bin(name)
@@ -48,12 +48,6 @@ overlap = {overlap}
 
 fn run_streamrl(args: &[&str]) -> Output {
     Command::new(streamrl()).args(args).stdin(Stdio::null()).output().expect("running streamrl")
-}
-
-fn deterministic_columns(eval_csv: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(eval_csv).unwrap_or_else(|e| panic!("{}: {e}", eval_csv.display()));
-    // Every column but the trailing wall time.
-    text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
 }
 
 fn no_leftovers(run_dir: &Path) {

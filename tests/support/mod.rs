@@ -37,6 +37,12 @@ pub fn pids_named(name: &str, needle: &Path) -> Vec<i32> {
     out
 }
 
+/// The lines of an `eval.csv` without their trailing wall-time column (the deterministic part).
+pub fn deterministic_columns(eval_csv: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(eval_csv).unwrap_or_else(|e| panic!("{}: {e}", eval_csv.display()));
+    text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+}
+
 /// A fresh scratch directory for one test.
 pub fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("streamrl-test-{}-{name}", std::process::id()));
