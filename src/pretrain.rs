@@ -43,6 +43,8 @@ pub struct PretrainSummary {
     pub seed: u64,
     /// `git rev-parse HEAD` of the source tree, if available.
     pub commit: Option<String>,
+    /// The world trained in (`sim_proc::tasks::world_version`).
+    pub world: String,
     /// Environment steps trained on.
     pub steps: u64,
     /// PPO iterations.
@@ -414,6 +416,7 @@ fn finish(cfg: &PretrainConfig, ppo: &mut Ppo, resume: &Resume, last: UpdateStat
         command: std::env::args().collect::<Vec<_>>().join(" "),
         seed: cfg.seed,
         commit: git_commit(),
+        world: sim_proc::tasks::world_version(cfg.task.name),
         steps: resume.global_step,
         iterations: resume.iterations,
         wall_seconds: resume.wall_seconds,
@@ -432,6 +435,7 @@ fn finish(cfg: &PretrainConfig, ppo: &mut Ppo, resume: &Resume, last: UpdateStat
         ("streamrl.step".to_string(), resume.global_step.to_string()),
         ("streamrl.arch_id".to_string(), format!("{:#018x}", arch.id())),
         ("streamrl.success_rate".to_string(), format!("{}", report.success_rate)),
+        ("streamrl.world".to_string(), sim_proc::tasks::world_version(cfg.task.name)),
     ]);
     save_checkpoint(&cfg.output, &arch, &ppo.state.actor, Some(&ppo.state.critic), &meta)?;
     let sidecar = cfg.output.with_extension("json");

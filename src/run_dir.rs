@@ -136,6 +136,8 @@ pub struct RunSummary {
 /// build, and, for the record, the CPU it ran on.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Provenance {
+    /// The task's world dynamics (`sim_proc::tasks::world_version`).
+    pub world: String,
     /// The learner's and evaluator's kernel ISA (`learner.isa`).
     pub isa: common::nn::simd::Isa,
     /// CPU model, family and model numbers of the host.
@@ -152,6 +154,7 @@ impl Provenance {
     /// This executable's, for a run of `cfg`.
     pub fn of(cfg: &RunConfig) -> Self {
         Self {
+            world: sim_proc::tasks::world_version(cfg.task.name),
             isa: cfg.learner.isa,
             cpu: common::nn::simd::cpu_model(),
             git_commit: crate::process::GIT_COMMIT.to_string(),

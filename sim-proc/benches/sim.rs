@@ -32,13 +32,13 @@ fn env(model: JointModel) -> Env {
     Env::with_joint_model(&task, &ScenarioConfig::default(), model).expect("quadruped world")
 }
 
-/// The quadruped with impulse joints and its candidate ManiSkill-matched solver settings (issue 22).
-fn matched_env() -> Env {
+/// The quadruped with impulse joints at world version 1's solver settings (before issue 22).
+fn v1_env() -> Env {
     let task = QuadrupedReach::with_settings(
         quadruped_reach::URDF,
         Path::new(quadruped_reach::URDF_PATH),
         JointModel::Impulse,
-        &quadruped_reach::MANISKILL_MATCHED_SOLVER,
+        &quadruped_reach::SOLVER_V1,
         200,
     )
     .expect("quadruped world");
@@ -191,7 +191,7 @@ fn main() {
         .measurement_time(Duration::from_secs(6));
     bench_model(&mut c, "quadruped_reach/hold/impulse", JointModel::Impulse);
     bench_model(&mut c, "quadruped_reach/hold/multibody", JointModel::Multibody);
-    bench_env(&mut c, "quadruped_reach/hold/impulse-matched", matched_env());
+    bench_env(&mut c, "quadruped_reach/hold/impulse-v1", v1_env());
     for (name, task, build, policy) in MANIPULATION {
         bench_task(&mut c, name, task, build, policy);
     }
@@ -201,7 +201,7 @@ fn main() {
     let us = |name: &str| median(samples.iter().filter(|(n, _)| *n == name).map(|(_, v)| *v).collect());
     let impulse = us("quadruped_reach/hold/impulse");
     let multibody = us("quadruped_reach/hold/multibody");
-    let matched = us("quadruped_reach/hold/impulse-matched");
+    let v1 = us("quadruped_reach/hold/impulse-v1");
     println!("\nquadruped-reach, hold policy, one world, one core (median of criterion samples)");
     println!("{:<34} {:>14} {:>16} {:>12}", "engine", "µs/ctrl step", "ctrl steps/s", "vs MuJoCo");
     let mj = mujoco_baseline();
@@ -216,14 +216,8 @@ fn main() {
             ratio(impulse)
         );
     }
-    if matched.is_finite() {
-        println!(
-            "{:<34} {:>14.1} {:>16.0} {:>12}",
-            "rapier 0.36, impulse, matched",
-            matched,
-            1e6 / matched,
-            ratio(matched)
-        );
+    if v1.is_finite() {
+        println!("{:<34} {:>14.1} {:>16.0} {:>12}", "rapier 0.36, impulse, world v1", v1, 1e6 / v1, ratio(v1));
     }
     if multibody.is_finite() {
         println!(

@@ -7,8 +7,8 @@
 //! ```
 //!
 //! The request is one JSON object:
-//! * `world` (optional): `preset` ("task": the task's settings, default; "matched": its candidate
-//!   ManiSkill-matched settings), `joint_model` ("impulse" | "multibody"), `solver_iterations`,
+//! * `world` (optional): `preset` ("task": the task's settings, default; "v1": world version 1's
+//!   settings, before issue 22; "matched" is an old name of "task"), `joint_model` ("impulse" | "multibody"), `solver_iterations`,
 //!   `internal_pgs_iterations`, `stabilization_iterations` (defaults: the task's), `clamp_targets`
 //!   (clip each drive target to its joint's limits), `foot_friction` (the foot material; ManiSkill 2.0),
 //!   `contact_hz`, `contact_damping_ratio` (rapier's contact softness), `warmstart_coefficient`, `max_corrective_velocity` (rapier's cap on the
@@ -30,8 +30,8 @@ use rapier3d::prelude::*;
 use serde_json::{Value, json};
 use sim_proc::robot::JointModel;
 use sim_proc::tasks::quadruped_reach::{
-    self, ACT_DIM, ACTION_SCALE, JOINT_NAMES, MANISKILL_MATCHED_SOLVER, QuadrupedReach, RobotState, SOLVER,
-    STANDING_HEIGHT, STANDING_QPOS,
+    self, ACT_DIM, ACTION_SCALE, JOINT_NAMES, QuadrupedReach, RobotState, SOLVER, SOLVER_V1, STANDING_HEIGHT,
+    STANDING_QPOS,
 };
 use sim_proc::world::WorldSettings;
 
@@ -73,9 +73,9 @@ fn build(world: &Value) -> Result<(QuadrupedReach, Knobs), Error> {
     };
     let int = |key: &str, default: usize| world.get(key).and_then(Value::as_u64).map_or(default, |x| x as usize);
     let base = match world.get("preset").and_then(Value::as_str).unwrap_or("task") {
-        "task" => SOLVER,
-        "matched" => MANISKILL_MATCHED_SOLVER,
-        other => return Err(format!("unknown preset {other} (task | matched)").into()),
+        "task" | "matched" => SOLVER,
+        "v1" => SOLVER_V1,
+        other => return Err(format!("unknown preset {other} (task | v1)").into()),
     };
     let float = |key: &str| world.get(key).and_then(Value::as_f64).map(|x| x as f32);
     let settings = WorldSettings {

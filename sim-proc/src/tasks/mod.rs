@@ -63,6 +63,17 @@ pub enum Task {
     TransportBox(Box<TransportBox>),
 }
 
+/// The version of a task's world dynamics, as `"<task>/<version>"` (e.g. `"quadruped-reach/2"`): written
+/// into checkpoints and run provenance, because a policy's numbers belong to the world it ran in.
+pub fn world_version(task: common::config::TaskName) -> String {
+    use common::config::TaskName;
+    let version = match task {
+        TaskName::QuadrupedReach => quadruped_reach::WORLD_VERSION,
+        TaskName::PushCube | TaskName::TransportBox => 1,
+    };
+    format!("{}/{version}", task.name())
+}
+
 /// A pose as ManiSkill flattens it into observations: `[x, y, z, qw, qx, qy, qz]` (`tasks.md` §3.4, §4.4).
 pub fn pose_to_obs(pose: &Pose) -> [f32; 7] {
     let (p, q) = (pose.translation, pose.rotation);

@@ -4,9 +4,8 @@
 //! without the base touching anything. 35 observations, 12 delta-position actions.
 //!
 //! Dynamics against the real ManiSkill3 task (issue 22, `bench/maniskill/`): masses, inertias, collider
-//! shapes, materials, observation, reward and reset match; the impulse joints of [`SOLVER`] respond to
-//! their drives more slowly than PhysX's articulation and overshoot their limits (see
-//! [`MANISKILL_MATCHED_SOLVER`] for the candidate fix and its cost).
+//! shapes, materials, observation, reward and reset match; [`SOLVER`] is chosen so that the impulse
+//! joints respond to their drives as PhysX's articulation does (world version [`WORLD_VERSION`]).
 
 use std::path::Path;
 
@@ -66,12 +65,21 @@ pub const GOAL_Y: [f32; 2] = [-1.0, 1.0];
 /// reported as a fail.
 pub const DIVERGED_SPEED: f32 = 50.0;
 
-/// The world's physics settings, chosen by measurement (hold policy, 200 steps; see the closing note of
-/// issue 3): rapier's defaults (4 iterations, 1 PGS, 1 stabilisation) let the impulse joints creep (max
-/// joint error 0.094 rad, yaw drift 0.087 rad, base 0.521 m) at ≈ 200 µs per control step; 3 iterations
-/// of 2 PGS passes without the stabilisation pass hold the pose like the multibody model does (0.034 rad,
-/// 0.0005 rad, 0.537 m) at ≈ 160 µs.
-pub const SOLVER: WorldSettings = WorldSettings {
+/// The version of this world's dynamics, written into every checkpoint trained in it and every run's
+/// provenance: a policy is only comparable with results of the world it was trained in.
+/// Version 1 was [`SOLVER_V1`]; version 2 (issue 22) is [`SOLVER`].
+pub const WORLD_VERSION: u32 = 2;
+
+/// The first world's physics settings (world version 1), chosen for speed with the hold policy (issue 3):
+/// rapier's defaults (4 iterations, 1 PGS, 1 stabilisation) let the impulse joints creep (max joint
+/// error 0.094 rad, yaw drift 0.087 rad, base 0.521 m) at ≈ 200 µs per control step; 3 iterations of 2
+/// PGS passes without the stabilisation pass hold the pose like the multibody model does (0.034 rad,
+/// 0.0005 rad, 0.537 m) at ≈ 160 µs. Measured against the real AnymalC-Reach-v1 from identical states
+/// (`docs/tasks/quadruped-reach.md`), these joints are under-converged: a +1 action moves a hip joint in
+/// the air up to 38 % less than PhysX does in one control step, and joints go up to 0.8 rad past their
+/// limits in closed loop because rapier caps the bias that pushes a limit back at 3 rad/s. Kept for
+/// the cross-simulator comparisons.
+pub const SOLVER_V1: WorldSettings = WorldSettings {
     dt: DT,
     solver_iterations: 3,
     internal_pgs_iterations: 2,
@@ -80,17 +88,14 @@ pub const SOLVER: WorldSettings = WorldSettings {
     max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
 
-/// Candidate settings closer to ManiSkill's dynamics (issue 22; `bench/maniskill/README.md`), not yet the
-/// task's: measured against the real AnymalC-Reach-v1 from identical states, [`SOLVER`]'s impulse joints
-/// are under-converged (a +1 action moves a hip joint in the air up to 38 % less than PhysX does in one
-/// control step) and let joints go up to 0.8 rad past their limits in closed loop, because rapier caps
-/// the bias that pushes a limit back at 3 rad/s. Eight PGS passes per iteration bring the drive
-/// response within 3 % of PhysX and lifting the cap keeps limits within 0.06 rad; the joint-velocity
-/// error of one control step from ManiSkill's states falls from 1.10 to 0.82 rad/s RMS (multibody:
-/// 0.59), at ≈ 1.8× the cost per step. Switching to it changes the world the shipped policies were
-/// trained in (their success here drops from 0.97–1.0 to 0.77–0.94), so it waits for a retrain.
-pub const MANISKILL_MATCHED_SOLVER: WorldSettings =
-    WorldSettings { internal_pgs_iterations: 8, max_corrective_velocity: 100.0, ..SOLVER };
+/// The task's physics settings (world version 2, issue 22): eight PGS passes per solver iteration bring
+/// the impulse joints' drive response within 3 % of PhysX's articulation, and lifting rapier's
+/// corrective-velocity cap to 100 holds the joint limits within 0.06 rad. The joint-velocity error of
+/// one control step from ManiSkill's states falls from 1.10 to 0.82 rad/s RMS (multibody joints: 0.59,
+/// at 2× this cost). Cost: 1.86× [`SOLVER_V1`] per control step, ≈ 2,700 control steps/s on one core
+/// (measured in `docs/tasks/quadruped-reach.md`).
+pub const SOLVER: WorldSettings =
+    WorldSettings { internal_pgs_iterations: 8, max_corrective_velocity: 100.0, ..SOLVER_V1 };
 
 const LEGS: [&str; 4] = ["LF", "RF", "LH", "RH"];
 
