@@ -17,6 +17,44 @@ pub struct RunDir {
     _lock: File,
 }
 
+/// Check `learner.pretrained` before any process starts: the file exists, is a checkpoint of this
+/// config's networks, and was trained in the world this build simulates. Every error names the key.
+pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
+    let Some(path) = &cfg.learner.pretrained else { return Ok(()) };
+    if !path.exists() {
+        bail!(
+            "learner.pretrained: checkpoint {} does not exist (paths are relative to the directory streamrl runs in)",
+            path.display()
+        );
+    }
+    if path.is_dir() {
+        bail!("learner.pretrained: {} is a directory, expected a safetensors checkpoint file", path.display());
+    }
+    let (obs, act) = cfg.task.name.dims();
+    let arch = cfg.arch(obs, act);
+    let ck = common::nn::load_checkpoint(path, &arch).map_err(|e| {
+        anyhow::anyhow!(
+            "learner.pretrained: {e}\n  this config's networks: {obs} observations ({}) → {} × {} hidden units \
+             (learner.hidden_layers × learner.hidden){} → {act} actions",
+            cfg.task.name.name(),
+            arch.hidden_layers,
+            arch.hidden,
+            if arch.layer_norm { " with LayerNorm (learner.method)" } else { "" },
+        )
+    })?;
+    let world = sim_proc::tasks::world_version(cfg.task.name);
+    if let Some(trained) = ck.metadata.get("streamrl.world")
+        && *trained != world
+    {
+        bail!(
+            "learner.pretrained: {} was trained in world {trained}, but this build simulates {world}; \
+             retrain it with `streamrl pretrain` or run it with a build of its world",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 /// Overrides from the command line.
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
@@ -46,19 +84,13 @@ impl RunDir {
         } else {
             checked.context("after the command line's --seed/--steps")?;
         }
+        check_pretrained(&cfg).with_context(|| config.display().to_string())?;
         Self::create(cfg, out)
     }
 
     /// Create the directory of an already resolved config.
     pub fn create(cfg: RunConfig, out: &Path) -> anyhow::Result<Self> {
-        if let Some(p) = &cfg.learner.pretrained
-            && !p.exists()
-        {
-            bail!(
-                "learner.pretrained: checkpoint {} does not exist (paths are relative to the directory streamrl runs in)",
-                p.display()
-            );
-        }
+        check_pretrained(&cfg)?;
         let dir = out.join(&cfg.experiment).join(cfg.seed.to_string());
         std::fs::create_dir_all(dir.join("logs"))
             .with_context(|| format!("creating run directory {}", dir.display()))?;

@@ -458,7 +458,7 @@ enum Event {
     /// Job `i` started, continuing from this step (0: from scratch).
     Started(usize, u64),
     CompletedElsewhere(usize),
-    Finished(usize, anyhow::Result<crate::run_dir::RunSummary>, Duration),
+    Finished(usize, anyhow::Result<Box<crate::run_dir::RunSummary>>, Duration),
 }
 
 /// The step an incomplete run in `dir` can continue from: its newest usable checkpoint, if its saved
@@ -655,11 +655,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
     let pending: Vec<usize> = (0..jobs.len()).filter(|&i| states[i] != RunState::Complete).collect();
     // Fail before hours of runs, not after: the checkpoints and process binaries must exist.
     for &i in &pending {
-        if let Some(p) = &jobs[i].cfg.learner.pretrained
-            && !p.exists()
-        {
-            bail!("{}: learner.pretrained: checkpoint {} does not exist", jobs[i].source.display(), p.display());
-        }
+        crate::run_dir::check_pretrained(&jobs[i].cfg).with_context(|| format!("{}", jobs[i].source.display()))?;
     }
     if pending.iter().any(|&i| jobs[i].kind == JobKind::Learn) {
         supervisor::Launcher::new(&Options { bin_dir: opts.bin_dir.clone(), ..Default::default() })?;
@@ -690,7 +686,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                         let _ = tx.send(Event::Started(i, from.unwrap_or(0)));
                         let t0 = Instant::now();
                         let r = execute(&jobs[i], from, opts);
-                        let _ = tx.send(Event::Finished(i, r, t0.elapsed()));
+                        let _ = tx.send(Event::Finished(i, r.map(Box::new), t0.elapsed()));
                     }
                 })
                 .expect("spawning a sweep worker");

@@ -190,3 +190,35 @@ fn a_long_batch_ppo_update_is_not_a_stall() {
     eprintln!("ppo run took {:?}; learner latencies:\n{latency}", t0.elapsed());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_late_action_makes_the_world_hold_its_targets_and_the_run_goes_on() {
+    // `pipeline.action_deadline_ms`: with the learner stopped for 1.5 s, sim-proc holds the joint
+    // targets once per 20 ms deadline, says so, and the run completes once the learner is back.
+    let dir = scratch("late-action");
+    let cfg = config(&dir, "late", 4000, "method = \"adaptive-obgd\"", "[pipeline]\naction_deadline_ms = 20");
+    let out = dir.join("runs");
+    let mut sup = start(&cfg, &out);
+    let run_dir = out.join("late/5");
+    let pid = victim_pid("learner-proc", &run_dir, 2);
+    // SAFETY: stopping and continuing a process of our own test run.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1500));
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let r = sup.0.take().unwrap().wait_with_output().unwrap();
+    assert!(r.status.success(), "the run failed: {}", String::from_utf8_lossy(&r.stderr));
+    let log = std::fs::read_to_string(run_dir.join("logs/sim-proc.log")).unwrap();
+    assert!(log.contains("within 20 ms; holding the joint targets"), "sim-proc did not say it held: {log}");
+    let latency = std::fs::read_to_string(run_dir.join("latency-sim.csv")).unwrap();
+    let held: u64 = latency
+        .lines()
+        .find(|l| l.starts_with("sim,held_step,"))
+        .and_then(|l| l.split(',').nth(2))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no held_step row in latency-sim.csv:\n{latency}"));
+    // 1.5 s at one hold per ≥ 20 ms: some tens; far fewer than 1.5 s / 20 ms = 75 would mean no deadline.
+    assert!((20..=80).contains(&held), "{held} held control steps in 1.5 s with a 20 ms deadline");
+    let episodes = std::fs::read_to_string(run_dir.join("episodes.csv")).unwrap();
+    assert!(episodes.lines().count() > 1, "no episodes recorded");
+    let _ = std::fs::remove_dir_all(&dir);
+}

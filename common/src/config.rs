@@ -183,7 +183,7 @@ pub const PAPER_WARM_START: u64 = 500_000;
 /// it is active at `t`. An evaluation of the weights after `k` updates sees the world as transition
 /// `k − 1` saw it (so the evaluation at `k = start` is still unperturbed, as in the paper, spec §6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "kebab-case", try_from = "PerturbationTable")]
 pub enum Perturbation {
     /// Zero these action indices before they reach the drives (the learner still learns from the
     /// action it intended). Broken leg: `[2, 6, 10]` (spec §5.3).
@@ -252,6 +252,91 @@ pub enum Perturbation {
         /// Scale factor on stiffness, damping and force limit.
         factor: f32,
     },
+}
+
+/// A `[[scenario.perturbations]]` table as written: one flat struct, so that TOML reports a bad value
+/// at its key (a tagged enum would be buffered first and every error would point at the table header).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PerturbationTable {
+    kind: PerturbationKind,
+    start: u64,
+    #[serde(default)]
+    end: Option<u64>,
+    #[serde(default)]
+    indices: Option<Vec<usize>>,
+    #[serde(default)]
+    factor: Option<f32>,
+    #[serde(default)]
+    friction: Option<f32>,
+    #[serde(default)]
+    offset: Option<[f32; 2]>,
+    #[serde(default)]
+    mass: Option<f32>,
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum PerturbationKind {
+    ActionMask,
+    ActionScale,
+    GroundFriction,
+    GoalOffset,
+    PayloadMass,
+    MotorStrength,
+}
+
+impl TryFrom<PerturbationTable> for Perturbation {
+    type Error = String;
+
+    fn try_from(t: PerturbationTable) -> Result<Self, String> {
+        use PerturbationKind as K;
+        let (kind, needs, allows): (&str, &[&str], &[&str]) = match t.kind {
+            K::ActionMask => ("action-mask", &["indices"], &["indices"]),
+            K::ActionScale => ("action-scale", &["indices", "factor"], &["indices", "factor"]),
+            K::GroundFriction => ("ground-friction", &["friction"], &["friction"]),
+            K::GoalOffset => ("goal-offset", &["offset"], &["offset"]),
+            K::PayloadMass => ("payload-mass", &["mass"], &["mass"]),
+            K::MotorStrength => ("motor-strength", &["factor"], &["indices", "factor"]),
+        };
+        let given = [
+            ("indices", t.indices.is_some()),
+            ("factor", t.factor.is_some()),
+            ("friction", t.friction.is_some()),
+            ("offset", t.offset.is_some()),
+            ("mass", t.mass.is_some()),
+        ];
+        for (key, set) in given {
+            if set && !allows.contains(&key) {
+                return Err(format!(
+                    "`{key}` does not apply to kind \"{kind}\" (its keys: start, end, {})",
+                    allows.join(", ")
+                ));
+            }
+            if !set && needs.contains(&key) {
+                return Err(format!("missing `{key}` for kind \"{kind}\""));
+            }
+        }
+        let (start, end) = (t.start, t.end);
+        Ok(match t.kind {
+            K::ActionMask => Perturbation::ActionMask { start, end, indices: t.indices.unwrap_or_default() },
+            K::ActionScale => Perturbation::ActionScale {
+                start,
+                end,
+                indices: t.indices.unwrap_or_default(),
+                factor: t.factor.unwrap_or_default(),
+            },
+            K::GroundFriction => Perturbation::GroundFriction { start, end, friction: t.friction.unwrap_or_default() },
+            K::GoalOffset => Perturbation::GoalOffset { start, end, offset: t.offset.unwrap_or_default() },
+            K::PayloadMass => Perturbation::PayloadMass { start, end, mass: t.mass.unwrap_or_default() },
+            K::MotorStrength => Perturbation::MotorStrength {
+                start,
+                end,
+                indices: t.indices.unwrap_or_default(),
+                factor: t.factor.unwrap_or_default(),
+            },
+        })
+    }
 }
 
 impl Perturbation {
@@ -683,6 +768,14 @@ impl PpoConfig {
     /// Check ranges; `prefix` is the dotted path of this table (e.g. `learner.ppo`).
     pub fn check(&self) -> Result<(), (String, String)> {
         let err = |f: &str, m: String| Err((f.to_string(), m));
+        for (f, v, hi) in [("lr", self.lr, 10.0), ("adam_eps", self.adam_eps, 1.0)] {
+            if !(v.is_finite() && v > 0.0 && v <= hi) {
+                return err(f, format!("expected a number in (0, {hi}], got {v}"));
+            }
+        }
+        if self.num_steps > 1_000_000 || self.update_epochs > 10_000 {
+            return err("num_steps", "expected num_steps <= 1000000 and update_epochs <= 10000".into());
+        }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return err("lr", format!("expected a positive learning rate, got {}", self.lr));
         }
@@ -703,8 +796,8 @@ impl PpoConfig {
             ("vf_coef", self.vf_coef),
             ("max_grad_norm", self.max_grad_norm),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return err(f, format!("expected a finite number >= 0, got {v}"));
+            if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
+                return err(f, format!("expected a number in [0, 1000000], got {v}"));
             }
         }
         if let Some(k) = self.target_kl
@@ -713,6 +806,16 @@ impl PpoConfig {
             return err("target_kl", format!("expected a positive KL, got {k}"));
         }
         Ok(())
+    }
+}
+
+/// A written `target_kl`: 0 turns the early stop off, a positive KL sets it; anything else is an error
+/// (a negative value used to mean "off" silently).
+fn check_target_kl(k: f32) -> Result<(), String> {
+    if k.is_finite() && (0.0..=100.0).contains(&k) {
+        Ok(())
+    } else {
+        Err(format!("expected 0 (no early stop) or a KL in (0, 100], got {k}"))
     }
 }
 
@@ -923,6 +1026,15 @@ impl PretrainConfig {
         if c.hidden == 0 || c.hidden_layers == 0 {
             return Err(bad("hidden", "expected a positive width and layer count".into()));
         }
+        if let Some(k) = c.ppo.target_kl {
+            check_target_kl(k).map_err(|m| bad("ppo.target_kl", m))?;
+        }
+        if !(c.log_std_init.is_finite() && (-20.0..=5.0).contains(&c.log_std_init)) {
+            return Err(bad("log_std_init", format!("expected a number in [-20, 5], got {}", c.log_std_init)));
+        }
+        if !(c.sparsity.is_finite() && (0.0..=1.0).contains(&c.sparsity)) {
+            return Err(bad("sparsity", format!("expected a number in [0, 1], got {}", c.sparsity)));
+        }
         let ppo = c.ppo_config();
         ppo.check().map_err(|(f, m)| bad(&format!("ppo.{f}"), m))?;
         let batch = c.num_envs * ppo.num_steps;
@@ -1062,6 +1174,12 @@ pub struct PipelineConfig {
     /// (`streamrl bench pipeline`). An idle pipeline still sleeps after this budget.
     #[serde(default = "d_spin_us")]
     pub spin_us: u32,
+    /// For a world that cannot wait (a real robot): when the learner's action has not arrived this
+    /// many ms after a step was published, sim-proc holds the drive targets for one control step (the
+    /// safe action), says so, and keeps waiting. 0 (default) waits without end: in simulation lockstep
+    /// is the point, and holding would change the numbers.
+    #[serde(default)]
+    pub action_deadline_ms: u32,
 }
 fn d_wait() -> WaitMode {
     WaitMode::SpinThenBlock
@@ -1071,7 +1189,7 @@ fn d_spin_us() -> u32 {
 }
 impl Default for PipelineConfig {
     fn default() -> Self {
-        Self { overlap: false, wait: d_wait(), spin_us: d_spin_us() }
+        Self { overlap: false, wait: d_wait(), spin_us: d_spin_us(), action_deadline_ms: 0 }
     }
 }
 
@@ -1244,11 +1362,25 @@ impl RunConfig {
         positive("learner.eps", l.eps)?;
         positive("learner.adam.eps", l.adam.eps)?;
         positive("learner.adam.grad_clip", l.adam.grad_clip)?;
-        if !(l.entropy_coeff().is_finite() && l.entropy_coeff() >= 0.0) {
-            return Err(bad("learner.entropy_coeff", format!("expected a number >= 0, got {}", l.entropy_coeff())));
-        }
-        if !l.log_std_init.is_finite() {
-            return Err(bad("learner.log_std_init", "expected a finite number".into()));
+        // Sane ranges (docs/config.md): values no experiment means, which would only break later as
+        // overflows or NaNs deep inside a process.
+        let within = |field: &str, v: f32, lo: f32, hi: f32| -> Result<(), ConfigError> {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(field, format!("expected a number in [{lo}, {hi}], got {v}")))
+            }
+        };
+        within("learner.lr", l.lr(), 0.0, 10.0)?;
+        within("learner.kappa_policy", l.kappa_policy, 0.0, 1000.0)?;
+        within("learner.kappa_value", l.kappa_value, 0.0, 1000.0)?;
+        within("learner.eps", l.eps, 0.0, 1.0)?;
+        within("learner.adam.eps", l.adam.eps, 0.0, 1.0)?;
+        within("learner.adam.grad_clip", l.adam.grad_clip, 0.0, 1e6)?;
+        within("learner.entropy_coeff", l.entropy_coeff(), 0.0, 100.0)?;
+        within("learner.log_std_init", l.log_std_init, -20.0, 5.0)?;
+        if l.cbp.maturity > 100_000_000 {
+            return Err(bad("learner.cbp.maturity", format!("expected at most 1e8 steps, got {}", l.cbp.maturity)));
         }
         if l.hidden == 0 || l.hidden > 4096 {
             return Err(bad("learner.hidden", format!("expected a width in 1..=4096, got {}", l.hidden)));
@@ -1256,8 +1388,22 @@ impl RunConfig {
         if !(1..=2).contains(&l.threads) {
             return Err(bad("learner.threads", format!("expected 1 or 2, got {}", l.threads)));
         }
+        if let Some(k) = l.ppo.target_kl {
+            check_target_kl(k).map_err(|m| bad("learner.ppo.target_kl", m))?;
+        }
         if l.method.is_ppo() {
-            l.ppo_config().check().map_err(|(f, m)| bad(&format!("learner.ppo.{f}"), m))?;
+            let ppo = l.ppo_config();
+            ppo.check().map_err(|(f, m)| bad(&format!("learner.ppo.{f}"), m))?;
+            // One stream: a rollout is `num_steps` transitions.
+            if ppo.num_minibatches > ppo.num_steps {
+                return Err(bad(
+                    "learner.ppo.num_minibatches",
+                    format!(
+                        "expected at most the rollout's {} transitions (learner.ppo.num_steps), got {}",
+                        ppo.num_steps, ppo.num_minibatches
+                    ),
+                ));
+            }
         }
         if l.hidden_layers == 0 || l.hidden_layers > 16 {
             return Err(bad("learner.hidden_layers", format!("expected 1..=16 layers, got {}", l.hidden_layers)));
@@ -1274,6 +1420,36 @@ impl RunConfig {
         if self.checkpoint.keep == 0 {
             return Err(bad("checkpoint.keep", "expected at least 1 checkpoint kept".into()));
         }
+        if self.pipeline.spin_us > 1_000_000 {
+            return Err(bad(
+                "pipeline.spin_us",
+                format!("expected at most 1000000 µs (1 s) of spinning, got {}", self.pipeline.spin_us),
+            ));
+        }
+        if self.pipeline.action_deadline_ms > 60_000 {
+            return Err(bad(
+                "pipeline.action_deadline_ms",
+                format!("expected 0 (wait without end) or at most 60000 ms, got {}", self.pipeline.action_deadline_ms),
+            ));
+        }
+        if self.eval.episodes > 100_000 {
+            return Err(bad("eval.episodes", format!("expected at most 100000 episodes, got {}", self.eval.episodes)));
+        }
+        if self.eval.queue > 1024 {
+            return Err(bad("eval.queue", format!("expected at most 1024 snapshots, got {}", self.eval.queue)));
+        }
+        if self.checkpoint.keep > 1000 {
+            return Err(bad(
+                "checkpoint.keep",
+                format!("expected at most 1000 checkpoints, got {}", self.checkpoint.keep),
+            ));
+        }
+        if self.supervisor.max_restarts > 1000 {
+            return Err(bad(
+                "supervisor.max_restarts",
+                format!("expected at most 1000 restarts, got {}", self.supervisor.max_restarts),
+            ));
+        }
         if self.supervisor.backoff_ms > 600_000 {
             return Err(bad(
                 "supervisor.backoff_ms",
@@ -1287,6 +1463,7 @@ impl RunConfig {
                 format!("expected 0 (never) or 1 to 86400 seconds, got {stall}"),
             ));
         }
+        let act_dim = self.task.name.dims().1;
         for (i, p) in self.scenario.perturbations.iter().enumerate() {
             let field = |f: &str| format!("scenario.perturbations[{i}].{f}");
             if let Some(end) = p.end()
@@ -1294,27 +1471,43 @@ impl RunConfig {
             {
                 return Err(bad(&field("end"), format!("expected end > start ({}), got {end}", p.start())));
             }
+            if p.start() > 1_000_000_000_000 {
+                return Err(bad(&field("start"), format!("expected a stream step of at most 1e12, got {}", p.start())));
+            }
             match p {
                 Perturbation::ActionMask { indices, .. } | Perturbation::ActionScale { indices, .. }
                     if indices.is_empty() =>
                 {
                     return Err(bad(&field("indices"), "expected at least one action index".into()));
                 }
-                Perturbation::ActionScale { factor, .. } | Perturbation::MotorStrength { factor, .. }
-                    if !(factor.is_finite() && *factor >= 0.0) =>
-                {
-                    return Err(bad(&field("factor"), format!("expected a finite factor >= 0, got {factor}")));
-                }
-                Perturbation::GroundFriction { friction, .. } if !friction.is_finite() => {
-                    return Err(bad(&field("friction"), "expected a finite coefficient".into()));
-                }
-                Perturbation::GoalOffset { offset, .. } if !offset.iter().all(|v| v.is_finite()) => {
-                    return Err(bad(&field("offset"), "expected finite [x, y]".into()));
-                }
-                Perturbation::PayloadMass { mass, .. } if !(mass.is_finite() && *mass >= 0.0) => {
-                    return Err(bad(&field("mass"), format!("expected a mass >= 0 kg, got {mass}")));
-                }
                 _ => {}
+            }
+            if let Perturbation::ActionMask { indices, .. }
+            | Perturbation::ActionScale { indices, .. }
+            | Perturbation::MotorStrength { indices, .. } = p
+                && let Some(&k) = indices.iter().find(|&&k| k >= act_dim)
+            {
+                return Err(bad(
+                    &field("indices"),
+                    format!(
+                        "index {k} is out of range: {} has {act_dim} actions (0..={})",
+                        self.task.name.name(),
+                        act_dim - 1
+                    ),
+                ));
+            }
+            match p {
+                Perturbation::ActionScale { factor, .. } | Perturbation::MotorStrength { factor, .. } => {
+                    within(&field("factor"), *factor, 0.0, 100.0)?
+                }
+                Perturbation::GroundFriction { friction, .. } => within(&field("friction"), *friction, -10.0, 10.0)?,
+                Perturbation::GoalOffset { offset, .. } => {
+                    for v in offset {
+                        within(&field("offset"), *v, -100.0, 100.0)?;
+                    }
+                }
+                Perturbation::PayloadMass { mass, .. } => within(&field("mass"), *mass, 0.0, 1000.0)?,
+                Perturbation::ActionMask { .. } => {}
             }
         }
         Ok(())

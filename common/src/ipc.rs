@@ -537,7 +537,8 @@ fn wait_for<S>(
             WaitMode::SpinThenBlock | WaitMode::Block => {
                 // A signal wakes the wait early (SIGTERM of a clean shutdown does): the stop flag, checked
                 // next, decides; only a real failure is an error.
-                match listener.timed_wait(|_| {}, waiter.tick) {
+                let tick = timeout.map_or(waiter.tick, |t| waiter.tick.min(t.saturating_sub(t0.elapsed())));
+                match listener.timed_wait(|_| {}, tick.max(Duration::from_micros(100))) {
                     Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
                     Err(e) => return Err(iox("wait")(e)),
                 }

@@ -319,3 +319,58 @@ fn corrupted_resume_states_are_errors_not_panics() {
         .unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Values no experiment means, and mistakes inside `[[scenario.perturbations]]`, are refused when the
+/// config is read, and the message names the key (issue "faults the supervisor does not see").
+#[test]
+fn out_of_range_values_are_refused_naming_the_key() {
+    const BASE: &str = "experiment = \"t\"\nsteps = 1000\n[task]\nname = \"quadruped-reach\"\n";
+    let learner = |method: &str, lines: &str| format!("{BASE}[learner]\nmethod = \"{method}\"\n{lines}\n");
+    let perturbation =
+        |lines: &str| format!("{BASE}[learner]\nmethod = \"obgd\"\n[[scenario.perturbations]]\n{lines}\n");
+    let cases: Vec<(String, &str)> = vec![
+        (learner("ppo", "[learner.ppo]\ntarget_kl = -1.0"), "learner.ppo.target_kl"),
+        (learner("ppo", "[learner.ppo]\nnum_minibatches = 100000"), "learner.ppo.num_minibatches"),
+        (learner("ppo", "[learner.ppo]\nlr = 1e38"), "learner.ppo.lr"),
+        (learner("obgd", "lr = 1e38"), "learner.lr"),
+        (learner("adaptive-obgd", "eps = 1e30"), "learner.eps"),
+        (learner("obgd", "log_std_init = 1e30"), "learner.log_std_init"),
+        (learner("obgd", "kappa_policy = 1e38"), "learner.kappa_policy"),
+        (learner("adam", "[learner.adam]\ngrad_clip = 1e38"), "learner.adam.grad_clip"),
+        (format!("{}[pipeline]\nspin_us = 4294967295\n", learner("obgd", "")), "pipeline.spin_us"),
+        (perturbation("kind = \"action-scale\"\nstart = 5\nindices = [1]\nfactor = 1e38"), "factor"),
+        (perturbation("kind = \"payload-mass\"\nstart = 5\nmass = 1e38"), "mass"),
+        (perturbation("kind = \"ground-friction\"\nstart = 5\nfriction = -1e38"), "friction"),
+        (perturbation("kind = \"action-mask\"\nstart = 5\nindices = [12]"), "scenario.perturbations[0].indices"),
+        (perturbation("kind = \"action-mask\"\nstart = 5\nindices = [99]"), "scenario.perturbations[0].indices"),
+        (perturbation("kind = \"motor-strength\"\nstart = 5\nindices = [12]\nfactor = 0.5"), "indices"),
+        // A bad value inside a perturbation table is shown at its key, not at the table's header.
+        (perturbation("kind = \"action-mask\"\nstart = 5\nindices = [-1]"), "indices = [-1]"),
+        (perturbation("kind = \"ground-friction\"\nstart = 5\nfriction = \"slippery\""), "friction = \"slippery\""),
+        (perturbation("kind = \"goal-offset\"\nstart = 5\noffset = [0]"), "offset = [0]"),
+        (perturbation("kind = \"action-mask\"\nstart = -1\nindices = [1]"), "start = -1"),
+        (perturbation("kind = \"action-mask\"\nstart = 5\nindices = [1]\nfactor = 2.0"), "`factor` does not apply"),
+        (perturbation("kind = \"action-scale\"\nstart = 5\nindices = [1]"), "missing `factor`"),
+    ];
+    for (text, key) in &cases {
+        match RunConfig::from_toml(text, Path::new("bad.toml")) {
+            Ok(_) => panic!("accepted; expected an error naming {key}:\n{text}"),
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains("bad.toml") && e.contains(key), "expected the error to name {key}, got:\n{e}");
+            }
+        }
+    }
+    // The limits are limits, not bans: the paper's values and `target_kl = 0` ("no early stop") load.
+    for ok in [
+        learner("ppo", "[learner.ppo]\ntarget_kl = 0.0"),
+        perturbation("kind = \"ground-friction\"\nstart = 5\nfriction = -1.8"),
+        perturbation("kind = \"action-mask\"\nstart = 5\nindices = [11]"),
+    ] {
+        RunConfig::from_toml(&ok, Path::new("ok.toml")).unwrap_or_else(|e| panic!("{e}\n{ok}"));
+    }
+    let pretrain = "experiment = \"p\"\nseed = 0\ntotal_steps = 1000\nnum_envs = 4\noutput = \"x.safetensors\"\n\
+                    [task]\nname = \"quadruped-reach\"\n[ppo]\nnum_steps = 4\nnum_minibatches = 2\ntarget_kl = -1.0\n";
+    let e = PretrainConfig::from_toml(pretrain, Path::new("p.toml")).unwrap_err().to_string();
+    assert!(e.contains("ppo.target_kl"), "{e}");
+}

@@ -269,6 +269,16 @@ impl Env {
         StepOutcome { reward, terminated, truncated, success, fail }
     }
 
+    /// One control step holding the current drive targets (the task's `hold_targets`): what a world
+    /// does while its action is late. Not a transition.
+    pub fn hold_targets(&mut self) {
+        match &mut self.task {
+            Task::QuadrupedReach(q) => q.hold_targets(),
+            Task::PushCube(p) => p.hold_targets(),
+            Task::TransportBox(b) => b.hold_targets(),
+        }
+    }
+
     /// The current observation.
     pub fn obs(&self) -> &[f32] {
         match &self.task {

@@ -306,6 +306,15 @@ impl TrainingWorld {
         Ok(Advance::Continue)
     }
 
+    /// The learner's action is late: hold the drive targets for one control step (docs/protocol.md,
+    /// "late actions"). The stream is unchanged: the action, when it comes, answers the last step
+    /// published and acts on the world as it is then.
+    pub fn hold(&mut self) {
+        let t0 = Instant::now();
+        self.env.hold_targets();
+        self.latency.record("held_step", t0.elapsed());
+    }
+
     /// Flush `episodes.csv`.
     pub fn flush(&mut self) -> Result<(), StreamError> {
         if let Some(csv) = &mut self.episodes {

@@ -47,17 +47,35 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             Ok(true)
         })?;
     }
+    let deadline =
+        (cfg.pipeline.action_deadline_ms > 0).then(|| Duration::from_millis(cfg.pipeline.action_deadline_ms as u64));
+    let mut held = 0u64;
     loop {
         let t0 = Instant::now();
         liveness::doing(Activity::WaitingForAction, world.step_count());
-        let action = match actions.receive_wait(&waiter, &stop, None) {
-            Ok(a) => a,
-            Err(ipc::IpcError::Interrupted) => {
-                world.flush()?;
-                tracing::warn!("sim-proc: interrupted at step {}", world.step_count());
-                return Ok(ExitCode::from(EXIT_INTERRUPTED));
+        let action = loop {
+            match actions.receive_wait(&waiter, &stop, deadline) {
+                Ok(a) => break a,
+                Err(ipc::IpcError::Interrupted) => {
+                    world.flush()?;
+                    tracing::warn!("sim-proc: interrupted at step {}", world.step_count());
+                    return Ok(ExitCode::from(EXIT_INTERRUPTED));
+                }
+                // A late action: hold the targets for a control step and wait again (docs/protocol.md).
+                Err(ipc::IpcError::Timeout(..)) => {
+                    held += 1;
+                    if held.is_power_of_two() {
+                        tracing::warn!(
+                            "sim-proc: no action for step {} within {} ms; holding the joint targets \
+                             ({held} control steps held in this run so far)",
+                            world.step_count(),
+                            cfg.pipeline.action_deadline_ms
+                        );
+                    }
+                    world.hold();
+                }
+                Err(e) => return Err(e.into()),
             }
-            Err(e) => return Err(e.into()),
         };
         world.latency.record("wait_action", t0.elapsed());
         liveness::doing(Activity::Stepping, world.step_count());

@@ -444,6 +444,16 @@ impl PushCube {
         &self.obs
     }
 
+    /// One control step with the drive targets left as they are: the safe action of a world whose
+    /// action is late (`pipeline.action_deadline_ms`, docs/protocol.md). Not a transition: the episode's
+    /// clock, reward and termination are untouched; the observation is brought up to date.
+    pub fn hold_targets(&mut self) {
+        for _ in 0..SUBSTEPS {
+            self.world.step();
+        }
+        self.observe();
+    }
+
     /// One control step with an action already through the scenario (clipped again here): arm target =
     /// current q + 0.1·a, finger targets = 0.015 + 0.025·a₇, held for 5 physics steps; then success,
     /// reward and observation.
