@@ -71,6 +71,11 @@ enum Cmd {
         /// Start the separate process executables in this directory (of this build).
         #[arg(long, value_name = "DIR")]
         bin_dir: Option<PathBuf>,
+        /// Start no run that is not expected to finish within this time from now (e.g. 2h40m), judged
+        /// by the measured duration of complete runs of the same task and method; runs with nothing
+        /// to judge by are started.
+        #[arg(long, value_name = "DURATION", value_parser = humantime::parse_duration)]
+        stop_by: Option<std::time::Duration>,
     },
     /// Tables 1 and 2 (Markdown, CSV) and learning curves (PNG, SVG) of a sweep's runs.
     Report {
@@ -240,7 +245,7 @@ fn real_main(command: Cmd) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Cmd::Sweep { sweep: path, jobs, out, rerun_changed, dry_run, quiet, bin_dir } => {
+        Cmd::Sweep { sweep: path, jobs, out, rerun_changed, dry_run, quiet, bin_dir, stop_by } => {
             let file = streamrl::sweep::SweepFile::load(&path)?;
             let out = file.out_dir(&path, out.as_deref());
             let jobs_list = streamrl::sweep::plan(&file, &path, &out)?;
@@ -250,6 +255,7 @@ fn real_main(command: Cmd) -> anyhow::Result<()> {
                 rerun_changed,
                 dry_run,
                 bin_dir,
+                stop_by: stop_by.map(|d| std::time::Instant::now() + d),
             };
             eprintln!("streamrl: sweep {} -> {}", path.display(), out.display());
             streamrl::sweep::run(&jobs_list, &opts)?;

@@ -164,6 +164,26 @@ pub struct RunSummary {
     pub provenance: Provenance,
 }
 
+/// The part of a run's `run.json` other commands read back (every version of the file has these).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct RunRecord {
+    /// "complete", "failed", "interrupted", ….
+    pub status: String,
+    /// Stream steps made.
+    pub steps: u64,
+    /// Wall time of the run, seconds.
+    pub wall_seconds: f64,
+    /// "in-process", "three-process" or "evaluate".
+    pub mode: String,
+}
+
+impl RunRecord {
+    /// `<dir>/run.json`, if it is there and readable.
+    pub fn read(dir: &Path) -> Option<Self> {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()
+    }
+}
+
 /// What determines a run's numbers besides its config (docs/determinism.md): the kernels' ISA, the
 /// build, and, for the record, the CPU it ran on.
 #[derive(Debug, Clone, serde::Serialize)]

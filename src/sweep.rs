@@ -37,14 +37,14 @@ use std::sync::{Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use common::config::RunConfig;
+use common::config::{Method, RunConfig, TaskName};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Deserialize;
 use serde::de::{self, MapAccess, Visitor};
 
 use crate::evaluate;
 use crate::metrics::read_eval_csv;
-use crate::run_dir::RunDir;
+use crate::run_dir::{RunDir, RunRecord};
 use crate::supervisor::{self, Options, RunFailure};
 
 /// A sweep file could not be used.
@@ -437,6 +437,43 @@ pub struct SweepOptions {
     pub dry_run: bool,
     /// Directory of the process binaries (default: next to the executable).
     pub bin_dir: Option<PathBuf>,
+    /// Start no run that is not expected to finish by then (`--stop-by`); see [`Durations`].
+    pub stop_by: Option<Instant>,
+}
+
+/// How long runs take, learned from the sweep's complete runs (their `run.json`) and from each run
+/// it completes: seconds per stream step by (task, method), and seconds per evaluate-only run.
+#[derive(Debug, Default)]
+pub struct Durations {
+    per_step: Vec<((TaskName, Method), f64)>,
+    evaluations: Vec<f64>,
+}
+
+impl Durations {
+    /// Record a complete run of `job` that made `steps` steps in `seconds`.
+    pub fn record(&mut self, job: &Job, steps: u64, seconds: f64) {
+        match job.kind {
+            JobKind::Evaluate => self.evaluations.push(seconds),
+            JobKind::Learn if steps > 0 => {
+                self.per_step.push(((job.cfg.task.name, job.cfg.learner.method), seconds / steps as f64))
+            }
+            JobKind::Learn => {}
+        }
+    }
+
+    /// Expected seconds for `job` to make `steps` more steps: the slowest measured rate of the same
+    /// task and method, else of the same task with any method (then the slowest of them, to err on the
+    /// side of not starting), else unknown.
+    pub fn estimate(&self, job: &Job, steps: u64) -> Option<f64> {
+        if job.kind == JobKind::Evaluate {
+            return self.evaluations.iter().copied().reduce(f64::max);
+        }
+        let key = (job.cfg.task.name, job.cfg.learner.method);
+        let slowest = |same: &dyn Fn(&(TaskName, Method)) -> bool| {
+            self.per_step.iter().filter(|(k, _)| same(k)).map(|(_, s)| *s).reduce(f64::max)
+        };
+        slowest(&|k| *k == key).or_else(|| slowest(&|k| k.0 == key.0)).map(|s| s * steps as f64)
+    }
 }
 
 /// What a sweep did.
@@ -452,11 +489,15 @@ pub struct SweepSummary {
     pub failed: Vec<(String, String)>,
     /// Runs stopped by Ctrl-C.
     pub interrupted: Vec<String>,
+    /// Runs not started because they were not expected to finish by `--stop-by`: (label, expected s).
+    pub deferred: Vec<(String, f64)>,
 }
 
 enum Event {
     /// Job `i` started, continuing from this step (0: from scratch).
     Started(usize, u64),
+    /// Job `i` was not started: expected to take this many seconds, more than are left.
+    Deferred(usize, f64),
     CompletedElsewhere(usize),
     Finished(usize, anyhow::Result<Box<crate::run_dir::RunSummary>>, Duration),
 }
@@ -653,6 +694,13 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
         );
     }
     let pending: Vec<usize> = (0..jobs.len()).filter(|&i| states[i] != RunState::Complete).collect();
+    let mut known = Durations::default();
+    for (j, _) in jobs.iter().zip(&states).filter(|(_, s)| **s == RunState::Complete) {
+        if let Some(r) = RunRecord::read(&j.dir) {
+            known.record(j, r.steps, r.wall_seconds);
+        }
+    }
+    let durations = Mutex::new(known);
     // Fail before hours of runs, not after: the checkpoints and process binaries must exist.
     for &i in &pending {
         crate::run_dir::check_pretrained(&jobs[i].cfg).with_context(|| format!("{}", jobs[i].source.display()))?;
@@ -668,6 +716,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
     std::thread::scope(|scope| {
         for w in 0..opts.jobs.max(1).min(pending.len()) {
             let (tx, queue, stop): (_, &Mutex<VecDeque<usize>>, &AtomicBool) = (tx.clone(), &queue, &stop);
+            let durations = &durations;
             std::thread::Builder::new()
                 .name(format!("sweep-{w}"))
                 .spawn_scoped(scope, move || {
@@ -683,9 +732,25 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                             continue;
                         }
                         let from = resume_step(&jobs[i]);
+                        let left = jobs[i].stream_steps().saturating_sub(from.unwrap_or(0));
+                        if let Some(stop_by) = opts.stop_by
+                            && let Some(expected) = durations.lock().expect("durations lock").estimate(&jobs[i], left)
+                            && Instant::now() + Duration::from_secs_f64(expected) > stop_by
+                        {
+                            let _ = tx.send(Event::Deferred(i, expected));
+                            continue;
+                        }
                         let _ = tx.send(Event::Started(i, from.unwrap_or(0)));
                         let t0 = Instant::now();
                         let r = execute(&jobs[i], from, opts);
+                        if r.is_ok() {
+                            // The steps of this session only: a resumed run's rate is that of its rest.
+                            durations.lock().expect("durations lock").record(
+                                &jobs[i],
+                                left,
+                                t0.elapsed().as_secs_f64(),
+                            );
+                        }
                         let _ = tx.send(Event::Finished(i, r.map(Box::new), t0.elapsed()));
                     }
                 })
@@ -699,6 +764,15 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                     progress.carried_steps += from;
                     progress.running.insert(i, (j.label(), j.dir.clone(), j.stream_steps()));
                     progress.say(&format!("streamrl sweep: start {} ({})", j.label(), states[i]));
+                }
+                Ok(Event::Deferred(i, expected)) => {
+                    let j = &jobs[i];
+                    progress.say(&format!(
+                        "streamrl sweep: defer {} (expected {}, more than is left before --stop-by)",
+                        j.label(),
+                        format_duration(expected)
+                    ));
+                    summary.deferred.push((j.label(), expected));
                 }
                 Ok(Event::CompletedElsewhere(i)) => {
                     let j = &jobs[i];
@@ -752,6 +826,13 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
         summary.failed.len(),
         summary.interrupted.len()
     );
+    if !summary.deferred.is_empty() {
+        eprintln!(
+            "streamrl sweep: {} runs not started, expected not to finish by --stop-by (run the sweep again to do them): {}",
+            summary.deferred.len(),
+            summary.deferred.iter().map(|(l, _)| l.as_str()).collect::<Vec<_>>().join(", ")
+        );
+    }
     if stop.load(Ordering::Relaxed) {
         return Err(RunFailure::Interrupted.into());
     }

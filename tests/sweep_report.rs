@@ -275,3 +275,32 @@ fn sweep_then_report_then_resume() {
 fn eval_rows_now(run: &Path) -> usize {
     std::fs::read_to_string(run.join("eval.csv")).map_or(0, |t| t.lines().count().saturating_sub(1))
 }
+
+#[test]
+fn stop_by_defers_runs_that_cannot_finish_in_time() {
+    // One complete run of a method teaches the sweep how long such a run takes; with less time left
+    // than that, `--stop-by` starts none of the others, and with enough it runs them.
+    let dir = scratch("sweep-stop-by");
+    write_config(&dir, "obgd");
+    let d = dir.display();
+    let sweep = |seeds: &str| {
+        let p = dir.join(format!("s{}.toml", seeds.len()));
+        std::fs::write(&p, format!("jobs = 1\nseeds = {seeds}\nruns = [\"{d}/broken-leg-obgd.toml\"]\n")).unwrap();
+        p
+    };
+    let out = dir.join("results");
+    let out_s = out.to_str().unwrap();
+    let one = sweep("[0]");
+    streamrl_ok(&dir, &["sweep", one.to_str().unwrap(), "--out", out_s, "--quiet"]);
+    let three = sweep("[0, 1, 2]");
+    let stderr = streamrl_ok(&dir, &["sweep", three.to_str().unwrap(), "--out", out_s, "--quiet", "--stop-by", "1s"]);
+    assert!(
+        stderr.contains("2 runs not started") && stderr.contains("sr-broken-leg-obgd/1, sr-broken-leg-obgd/2"),
+        "{stderr}"
+    );
+    assert!(!out.join("sr-broken-leg-obgd/1").exists(), "a deferred run was started");
+    let stderr = streamrl_ok(&dir, &["sweep", three.to_str().unwrap(), "--out", out_s, "--quiet", "--stop-by", "1h"]);
+    assert!(!stderr.contains("not started"), "{stderr}");
+    assert_eq!(run_json(&out.join("sr-broken-leg-obgd/2"))["status"], "complete");
+    let _ = std::fs::remove_dir_all(&dir);
+}
