@@ -231,7 +231,7 @@ fn real_main(command: Cmd) -> anyhow::Result<()> {
             let summary = if in_process {
                 in_process::run(&run, !quiet)?
             } else {
-                let opts = Options { spin, progress: !quiet, bin_dir, resume: resume.is_some() };
+                let opts = Options { spin, progress: !quiet, bin_dir, resume: resume.is_some(), stop: None };
                 supervisor::run(&run, &opts)?
             };
             eprintln!(

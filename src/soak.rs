@@ -559,7 +559,7 @@ pub fn run(config: &Path, opts: &SoakOptions) -> anyhow::Result<(Verdict, PathBu
         error: None,
         gauge: Gauge::new(&run.cfg)?,
     };
-    let sopts = Options { spin: false, progress: opts.progress, bin_dir: None, resume: false };
+    let sopts = Options { progress: opts.progress, ..Default::default() };
     sampler.gauge.probe().context("probing the machine gauge")?; // first probe warms its caches
     let summary = supervisor::run_observed(&run, &sopts, &mut sampler)?;
     if let Some(e) = sampler.error.take() {

@@ -42,6 +42,9 @@ pub struct Options {
     pub bin_dir: Option<PathBuf>,
     /// Continue the run from its newest valid checkpoint (`streamrl run --resume`).
     pub resume: bool,
+    /// The caller's Ctrl-C / SIGTERM flag (a sweep's), watched instead of a new one, so a signal that
+    /// arrives before this run started is not missed by it.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Why a run ended badly.
@@ -352,7 +355,10 @@ pub fn run(run: &RunDir, opts: &Options) -> anyhow::Result<RunSummary> {
 /// [`run`], telling `observer` what happens.
 pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -> anyhow::Result<RunSummary> {
     let t0 = Instant::now();
-    let stop = ipc::termination_flag();
+    let stop = opts.stop.clone().unwrap_or_else(ipc::termination_flag);
+    if stop.load(Ordering::Relaxed) {
+        return Err(RunFailure::Interrupted.into());
+    }
     let ns = Namespace::for_run_dir(&run.dir);
     let removed = ns.remove_all()?;
     if removed > 0 {
@@ -591,5 +597,27 @@ fn supervise(
             return Ok(());
         }
         std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sweep's Ctrl-C that lands after a worker took a run but before the run's supervisor started
+    /// is seen by that run: it starts no process and reports the interruption.
+    #[test]
+    fn a_stop_requested_before_the_run_started_stops_it_before_any_process() {
+        let out = std::env::temp_dir().join(format!("streamrl-sup-stop-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let text = "experiment = \"early-stop\"\nsteps = 1000\n[task]\nname = \"quadruped-reach\"\n\
+                    [learner]\nmethod = \"obgd\"\n";
+        let cfg = common::config::RunConfig::from_toml(text, Path::new("early-stop.toml")).unwrap();
+        let run = RunDir::create(cfg, &out).unwrap();
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let e = super::run(&run, &Options { stop: Some(stop), ..Default::default() }).unwrap_err();
+        assert!(matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)), "{e:#}");
+        assert!(!run.dir.join("logs/learner-proc.log").exists(), "a process was started");
+        let _ = std::fs::remove_dir_all(&out);
     }
 }

@@ -515,7 +515,12 @@ fn resume_step(job: &Job) -> Option<u64> {
 
 /// Run one job: continue it from `resume_from` (its [`resume_step`]) if set, else from scratch in its
 /// (cleared) run directory.
-fn execute(job: &Job, resume_from: Option<u64>, opts: &SweepOptions) -> anyhow::Result<crate::run_dir::RunSummary> {
+fn execute(
+    job: &Job,
+    resume_from: Option<u64>,
+    opts: &SweepOptions,
+    stop: &std::sync::Arc<AtomicBool>,
+) -> anyhow::Result<crate::run_dir::RunSummary> {
     let resume = resume_from.is_some();
     let run = if resume {
         RunDir::open(&job.dir)?
@@ -528,7 +533,13 @@ fn execute(job: &Job, resume_from: Option<u64>, opts: &SweepOptions) -> anyhow::
     };
     match job.kind {
         JobKind::Learn => {
-            let opts = Options { spin: false, progress: false, bin_dir: opts.bin_dir.clone(), resume };
+            let opts = Options {
+                spin: false,
+                progress: false,
+                bin_dir: opts.bin_dir.clone(),
+                resume,
+                stop: Some(stop.clone()),
+            };
             supervisor::run(&run, &opts)
         }
         JobKind::Evaluate => evaluate::run(&run),
@@ -715,7 +726,8 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
     let (tx, rx) = mpsc::channel::<Event>();
     std::thread::scope(|scope| {
         for w in 0..opts.jobs.max(1).min(pending.len()) {
-            let (tx, queue, stop): (_, &Mutex<VecDeque<usize>>, &AtomicBool) = (tx.clone(), &queue, &stop);
+            let (tx, queue, stop): (_, &Mutex<VecDeque<usize>>, &std::sync::Arc<AtomicBool>) =
+                (tx.clone(), &queue, &stop);
             let durations = &durations;
             std::thread::Builder::new()
                 .name(format!("sweep-{w}"))
@@ -742,7 +754,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
                         }
                         let _ = tx.send(Event::Started(i, from.unwrap_or(0)));
                         let t0 = Instant::now();
-                        let r = execute(&jobs[i], from, opts);
+                        let r = execute(&jobs[i], from, opts, stop);
                         if r.is_ok() {
                             // The steps of this session only: a resumed run's rate is that of its rest.
                             durations.lock().expect("durations lock").record(

@@ -10,7 +10,7 @@
       Teacher forcing: for every step t of the recorded policy episodes, set our world to ManiSkill's
       state at t, apply action t, compare with ManiSkill's state at t+1 (the per-step model error,
       free of compounding). Also reports how far past their limits the joints go in each simulator.
-  python bench/maniskill/compare.py success [--world JSON] [--episodes N]
+  python bench/maniskill/compare.py success [--world JSON] [--episodes N] [--checkpoint-dir D] [--tag T]
       Success / fall / final distance of the shipped ppo and ppo-ln policies in ManiSkill (from the
       `ms.py eval` files in out/) and in our world on the same goals, stochastic and mean actions.
 
@@ -244,16 +244,17 @@ def cmd_onestep(args):
 def cmd_success(args):
     world = json.loads(args.world)
     rows = []
+    ck_dir = pathlib.Path(args.checkpoint_dir) if args.checkpoint_dir else ROOT / "checkpoints/quadruped-reach"
     for ck, ln in [("ppo", False), ("ppo-ln", True)]:
         for mode in ["stoch", "mean"]:
-            path = OUT / f"ms_eval_{ck}_{mode}.json"
+            path = OUT / f"ms_eval_{args.tag}{ck}_{mode}.json"
             if not path.exists():
                 print(f"{path} missing (ms.py eval ...)")
                 continue
             m = json.loads(path.read_text())
             eps = m["episodes"][: args.episodes]
             goals = [e["goal"] for e in eps]
-            req = {"policy": {"checkpoint": str(ROOT / f"checkpoints/quadruped-reach/{ck}.safetensors"),
+            req = {"policy": {"checkpoint": str(ck_dir / f"{ck}.safetensors"),
                               "layer_norm": ln, "mean_actions": mode == "mean", "seed": 0, "goals": goals,
                               "record": True}}
             o = rust(req, world)
@@ -289,6 +290,10 @@ def main():
     p.add_argument("--world", default="{}", help="JSON world knobs for our side")
     p.add_argument("--policy-episodes", type=int, default=5)
     p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--checkpoint-dir", default=None,
+                   help="success: the ppo/ppo-ln checkpoints to run in our world (default checkpoints/quadruped-reach)")
+    p.add_argument("--tag", default="",
+                   help="success: read out/ms_eval_<tag><ppo|ppo-ln>_<stoch|mean>.json (e.g. 'v2-s1000-')")
     p.add_argument("--ms-sim-config", default=None,
                    help="ManiSkill SimConfig overrides as JSON for the ManiSkill side of trajectories/onestep")
     args = p.parse_args()
