@@ -1,16 +1,24 @@
 #!/usr/bin/env python3
-"""The real ManiSkill3 AnymalC-Reach-v1 on CPU, as the reference our quadruped world is compared with.
+"""The real ManiSkill3 on CPU, as the reference our worlds are compared with: AnymalC-Reach-v1
+(quadruped-reach), PushCube-v1 (push-cube), UnitreeG1TransportBox-v1 (transport-box).
 
 Subcommands (each writes JSON; see README.md in this directory):
   replay REQUEST OUT   run the episodes of REQUEST (same format as `cargo run -p sim-proc --example
                        replay`): from each `init` state and `goal`, apply `actions`, record every step.
-  eval --checkpoint C [--layer-norm] [--mean] --episodes N [--seed0 S] --out OUT
-                       N episodes of a shipped policy, episode i reset with seed S + i; success, fall,
-                       final distance, the goals and the actions taken.
+  eval [--task T] --checkpoint C [--layer-norm] [--mean] --episodes N [--seed0 S] --out OUT
+                       N episodes of a shipped policy, episode i reset with seed S + i. Quadruped (the
+                       default task): success, fall, final distance, the goals and the actions taken.
+                       push-cube / transport-box: success, fail, return (sum of the normalised dense
+                       reward, as our sidecars count it) mean and std, each episode's initial state
+                       (qpos, object pose, goal) and actions.
+  arm-step --task push-cube [--joint J] [--steps K] --out OUT
+                       The Panda at its keyframe with zero velocity, arm held (a = 0), joint J (all 7
+                       if omitted) driven a = +1 for K steps: qpos after each step.
 
 Environment: sim_backend physx_cpu, render_backend none, obs "state", control pd_joint_delta_pos,
-one env. MS_ASSET_DIR must name a folder whose data/robots/anymal_c holds the ManiSkill-ANYmalC
-assets (v0.1.1), because ManiSkill's downloader cannot reach its host here.
+one env. For the quadruped MS_ASSET_DIR must name a folder whose data/robots/anymal_c holds the
+ManiSkill-ANYmalC assets (v0.1.1), because ManiSkill's downloader cannot reach its host here; the
+Panda and the G1 come with the wheel.
 """
 
 import argparse
@@ -29,6 +37,9 @@ JOINTS = ["LF_HAA", "RF_HAA", "LH_HAA", "RH_HAA", "LF_HFE", "RF_HFE", "LH_HFE", 
           "LF_KFE", "RF_KFE", "LH_KFE", "RH_KFE"]
 FEET = ["LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT"]
 KNEES = ["LF_KFE", "RF_KFE", "LH_KFE", "RH_KFE"]
+# our task name -> ManiSkill env id
+ENV_IDS = {"quadruped-reach": "AnymalC-Reach-v1", "push-cube": "PushCube-v1",
+           "transport-box": "UnitreeG1TransportBox-v1"}
 
 
 def _stub_render_material():
@@ -53,14 +64,14 @@ def _stub_render_material():
     sapien.wrapper.urdf_loader.RenderMaterial = RenderMaterial
 
 
-def make_env(sim_config=None):
-    if "MS_ASSET_DIR" not in os.environ:
+def make_env(sim_config=None, task="quadruped-reach"):
+    if task == "quadruped-reach" and "MS_ASSET_DIR" not in os.environ:
         sys.exit("set MS_ASSET_DIR to a folder whose data/robots/anymal_c holds ManiSkill-ANYmalC v0.1.1")
     _stub_render_material()
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the tasks)
 
-    env = gym.make("AnymalC-Reach-v1", num_envs=1, sim_backend="physx_cpu", render_backend="none",
+    env = gym.make(ENV_IDS[task], num_envs=1, sim_backend="physx_cpu", render_backend="none",
                    render_mode=None, obs_mode="state", control_mode="pd_joint_delta_pos",
                    **({"sim_config": sim_config} if sim_config else {}))
     return env
@@ -177,7 +188,8 @@ class Actor(torch.nn.Module):
 def load_actor(path, layer_norm):
     from safetensors.torch import load_file
     tensors = load_file(path)
-    actor = Actor(layer_norm)
+    hidden, obs_dim = tensors["actor_mean.fc1.weight"].shape
+    actor = Actor(layer_norm, obs_dim=obs_dim, act_dim=tensors["actor_logstd"].numel(), hidden=hidden)
     state = {k[len("actor_mean."):]: v for k, v in tensors.items() if k.startswith("actor_mean.")}
     state["logstd"] = tensors["actor_logstd"].reshape(1, -1)
     actor.load_state_dict(state, strict=True)
@@ -214,6 +226,101 @@ def evaluate(reach, actor, episodes, seed0=0, mean=False, record=False):
             "mean_final_distance": sum(r["final_distance"] for r in rows) / n, "episodes": rows}
 
 
+class Arm:
+    """One PushCube-v1 or UnitreeG1TransportBox-v1 env: reset, step, and the state our replays start from."""
+
+    def __init__(self, task, sim_config=None):
+        self.task = task
+        self.env = make_env(sim_config, task)
+        self.u = self.env.unwrapped
+        self.robot = self.u.agent.robot
+        self.obj = self.u.obj if task == "push-cube" else self.u.box
+        self.joints = [j.name for j in self.robot.get_active_joints()]
+
+    def reset(self, seed):
+        obs, _ = self.env.reset(seed=seed)
+        return obs[0].cpu().numpy().astype(np.float32)
+
+    def obs(self):
+        info = self.u.get_info()
+        return self.u.get_obs(info)[0].cpu().numpy().astype(np.float32)
+
+    def state(self):
+        """What our `arms` example's `episodes` take: qpos, the object's pose (wxyz) and push cube's goal."""
+        s = {"qpos": self.robot.get_qpos()[0].tolist(),
+             "object": {"p": self.obj.pose.p[0].tolist(), "q": self.obj.pose.q[0].tolist()}}
+        if self.task == "push-cube":
+            s["goal"] = self.u.goal_region.pose.p[0, :2].tolist()
+        return s
+
+    def set_qpos(self, qpos):
+        """Joints to `qpos` at rest; the delta controller's targets follow."""
+        t = torch.tensor([qpos], dtype=torch.float32)
+        self.robot.set_qpos(t)
+        self.robot.set_qvel(torch.zeros_like(t))
+        self.u.agent.controller.reset()
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(torch.tensor([action], dtype=torch.float32))
+        fail = bool(info["fail"][0]) if "fail" in info else False
+        return (obs[0].cpu().numpy().astype(np.float32), float(reward[0]), bool(terminated[0]),
+                bool(truncated[0]), bool(info["success"][0]), fail, info)
+
+
+def evaluate_arm(arm, actor, episodes, seed0=0, mean=False, record=False):
+    """N seeded episodes (seed seed0 + i), ending on success (ManiSkill terminates on it) or truncation."""
+    gen = torch.Generator().manual_seed(seed0)
+    act_dim = actor.logstd.shape[1]
+    rows = []
+    for i in range(episodes):
+        obs = arm.reset(seed0 + i)
+        row = {"seed": seed0 + i, "init": arm.state(), "obs0": obs.tolist()}
+        actions, rewards, stages = [], [], []
+        while True:
+            with torch.no_grad():
+                mu = actor(torch.from_numpy(obs)[None])[0]
+                a = mu if mean else mu + torch.exp(actor.logstd[0]) * torch.randn(act_dim, generator=gen)
+            a = a.tolist()
+            obs, r, term, trunc, succ, fail, info = arm.step(a)
+            actions.append(a)
+            rewards.append(r)
+            if arm.task == "transport-box":
+                row.setdefault("torso", []).append(float(arm.robot.get_qpos()[0, 0]))
+                row.setdefault("hand_touches_box", []).append(bool(info["left_hand_hit_box"][0] | info["right_hand_hit_box"][0]))
+                stages.append([bool(info[k][0]) for k in ("facing_table_with_box", "box_grasped",
+                                                          "box_at_correct_table_xy")])
+            if term or trunc:
+                break
+        row.update({"success": succ, "fail": fail, "return": sum(rewards), "steps": len(actions),
+                    "rewards": rewards, "actions": actions})
+        if stages:
+            row["stages"] = stages
+        rows.append(row)
+    n = max(episodes, 1)
+    rets = np.array([r["return"] for r in rows])
+    return {"success_rate": sum(r["success"] for r in rows) / n, "fail_rate": sum(r["fail"] for r in rows) / n,
+            "mean_return": float(rets.mean()), "std_return": float(rets.std()), "episodes": rows}
+
+
+def arm_step(arm, joints, steps):
+    """Push cube's Panda at its keyframe, zero velocity, one arm joint at a = +1, the others a = 0."""
+    from mani_skill.agents.robots.panda.panda import Panda
+    rest = Panda.keyframes["rest"].qpos.tolist()
+    out = []
+    for j in joints:
+        arm.reset(0)
+        arm.set_qpos(rest)
+        qs = [arm.robot.get_qpos()[0].tolist()]
+        a = [0.0] * 8
+        a[j] = 1.0
+        a[7] = 1.0  # gripper open (0.04 m), as at the keyframe
+        for _ in range(steps):
+            arm.step(a)
+            qs.append(arm.robot.get_qpos()[0].tolist())
+        out.append({"joint": j, "qpos": qs})
+    return {"rest": rest, "tests": out}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -221,6 +328,7 @@ def main():
     r.add_argument("request")
     r.add_argument("out")
     e = sub.add_parser("eval")
+    e.add_argument("--task", choices=list(ENV_IDS), default="quadruped-reach")
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--layer-norm", action="store_true")
     e.add_argument("--mean", action="store_true")
@@ -228,23 +336,39 @@ def main():
     e.add_argument("--seed0", type=int, default=0)
     e.add_argument("--record", action="store_true")
     e.add_argument("--out", required=True)
-    for q in (r, e):
+    s = sub.add_parser("arm-step")
+    s.add_argument("--task", choices=["push-cube"], default="push-cube")
+    s.add_argument("--joint", type=int, default=None, help="arm joint 0-6 (default: each in turn)")
+    s.add_argument("--steps", type=int, default=3)
+    s.add_argument("--out", required=True)
+    for q in (r, e, s):
         q.add_argument("--sim-config", default=None,
                        help='ManiSkill SimConfig overrides as JSON, e.g. \'{"scene_config": '
                             '{"solver_position_iterations": 32, "solver_velocity_iterations": 4}}\'')
     args = p.parse_args()
-    reach = Reach(json.loads(args.sim_config) if args.sim_config else None)
-    if args.cmd == "replay":
+    sim_config = json.loads(args.sim_config) if args.sim_config else None
+    if args.cmd == "arm-step":
+        arm = Arm(args.task, sim_config)
+        result = arm_step(arm, range(7) if args.joint is None else [args.joint], args.steps)
+        result["scene_config"] = str(arm.u.sim_config.scene_config)
+    elif args.cmd == "eval" and args.task != "quadruped-reach":
+        arm = Arm(args.task, sim_config)
+        actor = load_actor(args.checkpoint, args.layer_norm)
+        result = evaluate_arm(arm, actor, args.episodes, args.seed0, args.mean, args.record)
+        result["joints"] = arm.joints  # qpos order
+        result["action_joints"] = [j.name for j in arm.u.agent.controller.joints]  # action order
+        print(f"{args.task}: success {result['success_rate']:.3f} fail {result['fail_rate']:.3f} return "
+              f"{result['mean_return']:.2f} ± {result['std_return']:.2f} ({args.episodes} episodes)")
+    elif args.cmd == "replay":
         with open(args.request) as f:
-            result = replay(reach, json.load(f))
+            result = replay(Reach(sim_config), json.load(f))
     else:
         actor = load_actor(args.checkpoint, args.layer_norm)
-        result = evaluate(reach, actor, args.episodes, args.seed0, args.mean, args.record)
+        result = evaluate(Reach(sim_config), actor, args.episodes, args.seed0, args.mean, args.record)
         print(f"success {result['success_rate']:.3f} fall {result['fall_rate']:.3f} "
               f"final distance {result['mean_final_distance']:.3f} m ({args.episodes} episodes)")
     with open(args.out, "w") as f:
         json.dump(result, f)
-
 
 if __name__ == "__main__":
     main()

@@ -145,6 +145,18 @@ pub const SOLVER: WorldSettings = WorldSettings {
     max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
 
+/// Candidate settings closer to ManiSkill's arm speed (issue 22; **not** the task's: adopting them changes
+/// the world the shipped checkpoints were trained in): [`SOLVER`] with two substeps per 10 ms step.
+///
+/// A light joint's first control step at a = +1 is set by how often the PD drive is integrated per
+/// physics step, nearly the massless limit 0.1·(1 − (1 + 0.1/n)^(−5n)) rad for n integrations: PhysX's
+/// TGS integrates at each of its 15 position iterations (panda_joint5–7: 0.0390–0.0392 rad; with 1
+/// iteration 0.0371–0.0379, 4: 0.0388–0.0390), our single substep once (0.0377–0.0379, 0.965×). Two
+/// substeps give 0.0384–0.0386 (0.98×) at ≈ 1.6× the cost per control step (≈ +125 µs on the shared
+/// 2-core host, ≈ 200 → 320 µs); four give 0.0389 (0.99×, ≈ 2.8×); fifteen match PhysX (≈ 10×). PGS
+/// passes do not matter for it. Measured by `bench/maniskill/arm.py speed|cost` (README there).
+pub const MANISKILL_MATCHED_SOLVER: WorldSettings = WorldSettings { solver_iterations: 2, ..SOLVER };
+
 /// The Panda SRDF's `disable_collisions` pairs (`mani_skill/assets/robots/panda/panda_v2.srdf`, 38
 /// pairs; `tasks.md` §3.2), with `panda_hand` read as `panda_link7` (merged into it in our URDF): the
 /// two link7–hand pairs vanish and link6–hand repeats link6–link7, leaving these 35. Pairs of links
