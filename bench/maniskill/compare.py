@@ -15,7 +15,7 @@
       `ms.py eval` files in out/) and in our world on the same goals, stochastic and mean actions.
 
   python bench/maniskill/compare.py speed [--world JSON]
-      µs per control step of our world under the hold policy, against the shipped world in the same run.
+      µs per control step of our world under the hold policy, against the task's world in the same run.
 
 --world is passed to the Rust example (e.g. '{"joint_model": "multibody"}', '{"clamp_targets": true}',
 '{"solver_iterations": 8}'); see sim-proc/examples/replay.rs.
@@ -280,7 +280,7 @@ def cmd_speed(args):
         rows["shipped"].append(rust({"time_hold_steps": 3000}, {})["us_per_control_step"])
         rows["this"].append(rust({"time_hold_steps": 3000}, world)["us_per_control_step"])
     s, t = min(rows["shipped"]), min(rows["this"])
-    print(f"world {world}: {t:.0f} µs per control step ({1e6 / t:.0f}/s), shipped world {s:.0f} µs ({1e6 / s:.0f}/s);"
+    print(f"world {world}: {t:.0f} µs per control step ({1e6 / t:.0f}/s), task's world {s:.0f} µs ({1e6 / s:.0f}/s);"
           f" cost ×{t / s:.2f}")
 
 
