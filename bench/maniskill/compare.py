@@ -48,17 +48,21 @@ TOL = {"qpos": 0.02, "qvel": 0.2, "base_pos": 0.01, "base_quat": 0.01, "base_lin
        "base_angvel": 0.1, "foot_forces": 10.0, "distance": 0.02}
 
 
-def rust(request, world):
-    """Run the request through our world (sim-proc/examples/replay.rs)."""
-    request = dict(request, world=world)
+def cargo_example(example, request, stem):
+    """Run a JSON request through one of sim-proc's examples; its JSON answer (files out/<stem>_*.json)."""
     OUT.mkdir(exist_ok=True)
-    req, res = OUT / "rust_request.json", OUT / "rust_result.json"
+    req, res = OUT / f"{stem}_request.json", OUT / f"{stem}_result.json"
     req.write_text(json.dumps(request))
     env = dict(os.environ)
     env.setdefault("CARGO_TARGET_DIR", str(ROOT / "target"))
-    subprocess.run(["cargo", "run", "--quiet", "--release", "-p", "sim-proc", "--example", "replay", "--",
+    subprocess.run(["cargo", "run", "--quiet", "--release", "-p", "sim-proc", "--example", example, "--",
                     str(req), str(res)], cwd=ROOT, env=env, check=True)
     return json.loads(res.read_text())
+
+
+def rust(request, world):
+    """Run the request through our world (sim-proc/examples/replay.rs)."""
+    return cargo_example("replay", dict(request, world=world), "rust")
 
 
 _reach = None

@@ -26,7 +26,6 @@ every row's numbers go to out/table.json too. Run it under `nice -n 19` on a sha
 
 import argparse
 import json
-import os
 import pathlib
 import subprocess
 import sys
@@ -36,20 +35,15 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 OUT = HERE / "out"
+sys.path.insert(0, str(HERE))
 CKPTS = [("ppo", False), ("ppo-ln", True)]
 MODES = ["stoch", "mean"]
 
 
 def arms(request):
     """Run a request through our arm worlds (sim-proc/examples/arms.rs)."""
-    OUT.mkdir(exist_ok=True)
-    req, res = OUT / "arms_request.json", OUT / "arms_result.json"
-    req.write_text(json.dumps(request))
-    env = dict(os.environ)
-    env.setdefault("CARGO_TARGET_DIR", str(ROOT / "target"))
-    subprocess.run(["cargo", "run", "--quiet", "--release", "-p", "sim-proc", "--example", "arms", "--",
-                    str(req), str(res)], cwd=ROOT, env=env, check=True)
-    return json.loads(res.read_text())
+    import compare
+    return compare.cargo_example("arms", request, "arms")
 
 
 def ms_eval(task, ck, ln, mode, n, rerun):
@@ -88,7 +82,6 @@ def arm_rows(task, n, rerun, world):
 
 
 def quadruped_rows():
-    sys.path.insert(0, str(HERE))
     import compare
     out = []
     for ck, ln in CKPTS:

@@ -1379,9 +1379,6 @@ impl RunConfig {
         within("learner.adam.grad_clip", l.adam.grad_clip, 0.0, 1e6)?;
         within("learner.entropy_coeff", l.entropy_coeff(), 0.0, 100.0)?;
         within("learner.log_std_init", l.log_std_init, -20.0, 5.0)?;
-        if l.cbp.maturity > 100_000_000 {
-            return Err(bad("learner.cbp.maturity", format!("expected at most 1e8 steps, got {}", l.cbp.maturity)));
-        }
         if l.hidden == 0 || l.hidden > 4096 {
             return Err(bad("learner.hidden", format!("expected a width in 1..=4096, got {}", l.hidden)));
         }
@@ -1420,42 +1417,17 @@ impl RunConfig {
         if self.checkpoint.keep == 0 {
             return Err(bad("checkpoint.keep", "expected at least 1 checkpoint kept".into()));
         }
-        if self.pipeline.spin_us > 1_000_000 {
-            return Err(bad(
-                "pipeline.spin_us",
-                format!("expected at most 1000000 µs (1 s) of spinning, got {}", self.pipeline.spin_us),
-            ));
-        }
-        if self.pipeline.action_deadline_ms > 60_000 {
-            return Err(bad(
-                "pipeline.action_deadline_ms",
-                format!("expected 0 (wait without end) or at most 60000 ms, got {}", self.pipeline.action_deadline_ms),
-            ));
-        }
-        if self.eval.episodes > 100_000 {
-            return Err(bad("eval.episodes", format!("expected at most 100000 episodes, got {}", self.eval.episodes)));
-        }
-        if self.eval.queue > 1024 {
-            return Err(bad("eval.queue", format!("expected at most 1024 snapshots, got {}", self.eval.queue)));
-        }
-        if self.checkpoint.keep > 1000 {
-            return Err(bad(
-                "checkpoint.keep",
-                format!("expected at most 1000 checkpoints, got {}", self.checkpoint.keep),
-            ));
-        }
-        if self.supervisor.max_restarts > 1000 {
-            return Err(bad(
-                "supervisor.max_restarts",
-                format!("expected at most 1000 restarts, got {}", self.supervisor.max_restarts),
-            ));
-        }
-        if self.supervisor.backoff_ms > 600_000 {
-            return Err(bad(
-                "supervisor.backoff_ms",
-                format!("expected at most 600000 ms, got {}", self.supervisor.backoff_ms),
-            ));
-        }
+        let at_most = |field: &str, v: u64, hi: u64, unit: &str| -> Result<(), ConfigError> {
+            if v <= hi { Ok(()) } else { Err(bad(field, format!("expected at most {hi} {unit}, got {v}"))) }
+        };
+        at_most("pipeline.spin_us", self.pipeline.spin_us.into(), 1_000_000, "µs (1 s) of spinning")?;
+        at_most("pipeline.action_deadline_ms", self.pipeline.action_deadline_ms.into(), 60_000, "ms (0: no deadline)")?;
+        at_most("eval.episodes", self.eval.episodes.into(), 100_000, "episodes")?;
+        at_most("eval.queue", self.eval.queue as u64, 1024, "snapshots")?;
+        at_most("checkpoint.keep", self.checkpoint.keep as u64, 1000, "checkpoints")?;
+        at_most("supervisor.max_restarts", self.supervisor.max_restarts.into(), 1000, "restarts")?;
+        at_most("supervisor.backoff_ms", self.supervisor.backoff_ms, 600_000, "ms")?;
+        at_most("learner.cbp.maturity", self.learner.cbp.maturity.into(), 100_000_000, "steps")?;
         let stall = self.supervisor.stall_timeout;
         if !(stall == 0.0 || (1.0..=86_400.0).contains(&stall)) {
             return Err(bad(
