@@ -20,6 +20,10 @@ quadruped-reach (AnymalC-Reach-v1) reuses the existing files out/ms_eval_<ckpt>_
 episodes take a while) and runs our world on the same goals (`replay` example's policy mode, as
 `compare.py success` does); it shows success and fall (ManiSkill's files hold no returns).
 
+--divergence then prints the quadruped's per-step trajectory divergence: our world set to ManiSkill's state
+at every step of 5 recorded policy episodes, one action, compared with ManiSkill's next state, quantity
+by quantity (`compare.py onestep`; needs out/ms_eval_ppo_mean.json recorded with `ms.py eval --record`).
+
 --world passes knobs to our arm worlds (e.g. '{"solver_iterations": 4}'; see arms.rs). The table and
 every row's numbers go to out/table.json too. Run it under `nice -n 19` on a shared host.
 """
@@ -117,6 +121,8 @@ def main():
     p.add_argument("--box-episodes", type=int, default=100)
     p.add_argument("--rerun", action="store_true", help="re-run ManiSkill even where its files exist")
     p.add_argument("--world", default="{}", help="JSON world knobs for our arm worlds (arms.rs)")
+    p.add_argument("--divergence", action="store_true",
+                   help="also print the quadruped's per-step divergence from ManiSkill (compare.py onestep)")
     args = p.parse_args()
     world = json.loads(args.world)
     rows = []
@@ -136,6 +142,10 @@ def main():
               f"{s['success']:.2f} | {fmt_rate(o, 'success')} | {fmt_ret(m)} | {fmt_ret(s)} | {fmt_ret(o)} | "
               f"{m['fail']:.2f} / {s['fail']:.2f} |")
     (OUT / "table.json").write_text(json.dumps({"world": world, "rows": rows}, indent=1))
+    if args.divergence:
+        import compare
+        print("\nquadruped-reach, per-step divergence from ManiSkill (teacher-forced, our world as shipped):\n")
+        compare.cmd_onestep(argparse.Namespace(world="{}", policy_episodes=5))
 
 
 if __name__ == "__main__":
