@@ -85,12 +85,17 @@ impl RunDir {
             checked.context("after the command line's --seed/--steps")?;
         }
         check_pretrained(&cfg).with_context(|| config.display().to_string())?;
-        Self::create(cfg, out)
+        Self::create_checked(cfg, out)
     }
 
     /// Create the directory of an already resolved config.
     pub fn create(cfg: RunConfig, out: &Path) -> anyhow::Result<Self> {
         check_pretrained(&cfg)?;
+        Self::create_checked(cfg, out)
+    }
+
+    /// [`Self::create`] for a config whose `learner.pretrained` has been checked.
+    fn create_checked(cfg: RunConfig, out: &Path) -> anyhow::Result<Self> {
         let dir = out.join(&cfg.experiment).join(cfg.seed.to_string());
         std::fs::create_dir_all(dir.join("logs"))
             .with_context(|| format!("creating run directory {}", dir.display()))?;

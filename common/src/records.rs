@@ -309,6 +309,11 @@ impl Latency {
         s
     }
 
+    /// How many times a stage was recorded.
+    pub fn count(&self, stage: &str) -> u64 {
+        self.stages.iter().find(|(n, _)| *n == stage).map_or(0, |(_, h)| h.len())
+    }
+
     /// Quantile of a stage in µs, if recorded.
     pub fn quantile_us(&self, stage: &str, q: f64) -> Option<f64> {
         self.stages.iter().find(|(n, _)| *n == stage).map(|(_, h)| h.value_at_quantile(q) as f64 / 10.0)

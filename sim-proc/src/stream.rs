@@ -308,11 +308,12 @@ impl TrainingWorld {
 
     /// The learner's action is late: hold the drive targets for one control step (docs/protocol.md,
     /// "late actions"). The stream is unchanged: the action, when it comes, answers the last step
-    /// published and acts on the world as it is then.
-    pub fn hold(&mut self) {
+    /// published and acts on the world as it is then. Returns the control steps held in this session.
+    pub fn hold(&mut self) -> u64 {
         let t0 = Instant::now();
         self.env.hold_targets();
         self.latency.record("held_step", t0.elapsed());
+        self.latency.count("held_step")
     }
 
     /// Flush `episodes.csv`.

@@ -49,7 +49,6 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     }
     let deadline =
         (cfg.pipeline.action_deadline_ms > 0).then(|| Duration::from_millis(cfg.pipeline.action_deadline_ms as u64));
-    let mut held = 0u64;
     loop {
         let t0 = Instant::now();
         liveness::doing(Activity::WaitingForAction, world.step_count());
@@ -63,16 +62,15 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
                 }
                 // A late action: hold the targets for a control step and wait again (docs/protocol.md).
                 Err(ipc::IpcError::Timeout(..)) => {
-                    held += 1;
+                    let held = world.hold();
                     if held.is_power_of_two() {
                         tracing::warn!(
                             "sim-proc: no action for step {} within {} ms; holding the joint targets \
-                             ({held} control steps held in this run so far)",
+                             ({held} control steps held since sim-proc started)",
                             world.step_count(),
                             cfg.pipeline.action_deadline_ms
                         );
                     }
-                    world.hold();
                 }
                 Err(e) => return Err(e.into()),
             }
