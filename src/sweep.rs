@@ -5,7 +5,8 @@
 //!
 //! A run is complete iff its `run.json` says `"complete"` (with the right mode), its `eval.csv` has
 //! exactly the expected evaluations, and its resolved `config.toml` equals the config the sweep would
-//! run now. Those three files are all that is needed, so a sweep can write into a committed directory
+//! run now, in the world the task has now (`run.json` `provenance.world`; a run from another world
+//! version counts as made with another config). Those three files are all that is needed, so a sweep can write into a committed directory
 //! (`results/`, whose `.gitignore` keeps weights, logs and checkpoints out) and a later checkout resumes
 //! it. A run directory that is not complete continues from its newest resume checkpoint if it has one
 //! with the same config (`streamrl run --resume`), else it is cleared and restarted from scratch; a
@@ -14,7 +15,7 @@
 //! Sweep file (TOML; paths relative to the directory streamrl runs in, like `learner.pretrained`):
 //!
 //! ```toml
-//! out = "runs/quadruped-table1"      # results root: <out>/<experiment>/<seed>/
+//! out = "runs/quadruped-table1"      # results root: <out>/<experiment>/<seed>/ ("…/{scenario}" allowed)
 //! jobs = 1                           # runs at a time (--jobs overrides)
 //! seeds = [0, 1, 2, 3, 4]            # default 0..=4 (spec §5.1 item 5)
 //! scenarios = ["broken-leg", "goal-shift", "slippery-floor"]   # what `{scenario}` expands to
@@ -170,6 +171,7 @@ impl SweepFile {
         if s.jobs == Some(0) {
             return Err(bad("jobs", "expected at least 1".into()));
         }
+        let per_scenario_out = s.out.as_ref().is_some_and(|o| o.to_string_lossy().contains("{scenario}"));
         if s.runs.is_empty() && s.evaluate.is_empty() {
             return Err(bad("runs", "expected at least one config in `runs` or `evaluate`".into()));
         }
@@ -187,6 +189,12 @@ impl SweepFile {
                     return Err(bad(
                         &format!("{field}[{i}]"),
                         format!("{:?}: the only placeholder is {{scenario}}", e.config),
+                    ));
+                }
+                if per_scenario_out && !e.config.contains("{scenario}") {
+                    return Err(bad(
+                        &format!("{field}[{i}]"),
+                        format!("{:?} has no {{scenario}}, but `out` is per scenario", e.config),
                     ));
                 }
                 if e.config.contains("{scenario}") && s.scenarios.is_empty() {
@@ -260,26 +268,28 @@ pub fn plan(sweep: &SweepFile, sweep_path: &Path, out: &Path) -> Result<Vec<Job>
     let mut jobs = Vec::new();
     for (kind, entries) in [(JobKind::Evaluate, &sweep.evaluate), (JobKind::Learn, &sweep.runs)] {
         // (config path, seeds) in file order, with {scenario} expanded.
-        let mut expanded: Vec<(PathBuf, &Vec<u64>)> = Vec::new();
+        // (config path, seeds, results root) in file order, with {scenario} expanded in both paths.
+        let mut expanded: Vec<(PathBuf, &Vec<u64>, PathBuf)> = Vec::new();
         for e in entries {
             let seeds = e.seeds.as_ref().unwrap_or(&sweep.seeds);
             if e.config.contains("{scenario}") {
                 for s in &sweep.scenarios {
-                    expanded.push((PathBuf::from(e.config.replace("{scenario}", s)), seeds));
+                    let root = PathBuf::from(out.to_string_lossy().replace("{scenario}", s));
+                    expanded.push((PathBuf::from(e.config.replace("{scenario}", s)), seeds, root));
                 }
             } else {
-                expanded.push((PathBuf::from(&e.config), seeds));
+                expanded.push((PathBuf::from(&e.config), seeds, out.to_path_buf()));
             }
         }
         let mut loaded = Vec::new();
-        for (path, seeds) in expanded {
+        for (path, seeds, root) in expanded {
             let cfg = RunConfig::load(&path)
                 .map_err(|error| SweepError::Config { sweep: sweep_path.to_path_buf(), error })?;
-            loaded.push((path, cfg, seeds));
+            loaded.push((path, cfg, seeds, root));
         }
-        let all_seeds: BTreeSet<u64> = loaded.iter().flat_map(|(_, _, s)| s.iter().copied()).collect();
+        let all_seeds: BTreeSet<u64> = loaded.iter().flat_map(|(_, _, s, _)| s.iter().copied()).collect();
         for seed in all_seeds {
-            for (path, cfg, seeds) in &loaded {
+            for (path, cfg, seeds, root) in &loaded {
                 if !seeds.contains(&seed) {
                     continue;
                 }
@@ -289,7 +299,7 @@ pub fn plan(sweep: &SweepFile, sweep_path: &Path, out: &Path) -> Result<Vec<Job>
                     cfg = evaluate::evaluation_config(&cfg);
                 }
                 cfg.validate(path).map_err(|error| SweepError::Config { sweep: sweep_path.to_path_buf(), error })?;
-                let dir = out.join(&cfg.experiment).join(seed.to_string());
+                let dir = root.join(&cfg.experiment).join(seed.to_string());
                 jobs.push(Job { kind, source: path.clone(), cfg, dir });
             }
         }
@@ -369,23 +379,30 @@ pub fn run_state(job: &Job) -> RunState {
                 } else if evaluate_only != (job.kind == JobKind::Evaluate) {
                     Err(format!("run.json mode {} is not this job's", v["mode"]))
                 } else {
-                    Ok(())
+                    Ok(v["provenance"]["world"].as_str().map(str::to_string))
                 }
             }
         },
     };
-    let done = done.and_then(|()| {
+    let done = done.and_then(|made_in| {
         let rows = read_eval_csv(&dir.join("eval.csv")).map_err(|e| e.to_string())?;
         let steps: Vec<u64> = rows.iter().map(|r| r.step).collect();
         let expected = job.expected_steps();
         if steps == expected {
-            Ok(())
+            Ok(made_in)
         } else {
             Err(format!("eval.csv has {} of {} evaluations", steps.len(), expected.len()))
         }
     });
-    if let Err(why) = done {
-        return RunState::Incomplete(why);
+    let world = sim_proc::tasks::world_version(job.cfg.task.name);
+    let made_in = match done {
+        Ok(made_in) => made_in,
+        Err(why) => return RunState::Incomplete(why),
+    };
+    // Runs from before worlds were versioned were all made in version 1 of their task's world.
+    let made_in = made_in.unwrap_or_else(|| format!("{}/1", job.cfg.task.name.name()));
+    if made_in != world {
+        return RunState::Changed(format!("made in world {made_in}, the task's world is now {world}"));
     }
     let now = job.cfg.to_toml();
     match std::fs::read_to_string(dir.join("config.toml")) {
@@ -911,6 +928,17 @@ mod tests {
         assert_eq!(jobs[0].expected_steps(), [11], "the evaluation stands in the changed world, step start + 1");
         assert_eq!(sweep.out_dir(Path::new("configs/sweeps/x.toml"), None), Path::new("runs/x"));
         assert_eq!(sweep.out_dir(Path::new("x.toml"), Some(Path::new("r"))), Path::new("r"));
+        // A per-scenario results root: each scenario's runs under their own directory.
+        let per = SweepFile::from_toml(&format!("out = \"res/{{scenario}}\"\n{text}"), Path::new("s.toml"));
+        assert!(per.is_err(), "broken-leg-adam.toml has no {{scenario}}, so it has no per-scenario root");
+        let text = text
+            .replace(&format!(", {{ config = \"{d}/broken-leg-adam.toml\", seeds = [3] }}"), "")
+            .replace("goal-shift-obgd.toml\"]", "{scenario}-obgd.toml\"]");
+        let per = SweepFile::from_toml(&format!("out = \"res/{{scenario}}\"\n{text}"), Path::new("s.toml")).unwrap();
+        let jobs = plan(&per, Path::new("s.toml"), &per.out_dir(Path::new("s.toml"), None)).unwrap();
+        assert_eq!(jobs[0].dir, Path::new("res/broken-leg/broken-leg-obgd-fresh/0"));
+        assert_eq!(jobs[4].dir, Path::new("res/broken-leg/broken-leg-obgd/0"));
+        assert_eq!(jobs[5].dir, Path::new("res/goal-shift/goal-shift-obgd/0"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -950,11 +978,18 @@ mod tests {
 
     /// Write the three committed files of a finished run of `job` by hand.
     fn fake_run(job: &Job, status: &str, rows: &[u64]) {
+        fake_run_in(job, status, rows, &sim_proc::tasks::world_version(job.cfg.task.name));
+    }
+
+    /// [`fake_run`] made in `world` ("" for a run.json without provenance).
+    fn fake_run_in(job: &Job, status: &str, rows: &[u64], world: &str) {
         std::fs::create_dir_all(&job.dir).unwrap();
         std::fs::write(job.dir.join("config.toml"), format!("# resolved\n{}", job.cfg.to_toml())).unwrap();
         let mode = if job.kind == JobKind::Evaluate { "evaluate" } else { "three-process" };
-        std::fs::write(job.dir.join("run.json"), format!("{{\"status\": \"{status}\", \"mode\": \"{mode}\"}}"))
-            .unwrap();
+        let provenance =
+            if world.is_empty() { String::new() } else { format!(", \"provenance\": {{\"world\": \"{world}\"}}") };
+        let record = format!("{{\"status\": \"{status}\", \"mode\": \"{mode}\"{provenance}}}");
+        std::fs::write(job.dir.join("run.json"), record).unwrap();
         let mut csv = common::records::EVAL_HEADER.to_string() + "\n";
         for s in rows {
             csv.push_str(&format!("{s},warm-start,0.5,1,2,2,0.1\n"));
@@ -983,6 +1018,11 @@ mod tests {
         fake_run(learn, "complete", &[0, 10, 20, 30]);
         std::fs::remove_file(learn.dir.join("run.json")).unwrap();
         assert!(matches!(run_state(learn), RunState::Incomplete(w) if w.contains("run.json")));
+        // The same config made in another world version, or before versions were recorded.
+        fake_run_in(learn, "complete", &[0, 10, 20, 30], "quadruped-reach/1");
+        assert!(matches!(run_state(learn), RunState::Changed(w) if w.contains("made in world quadruped-reach/1")));
+        fake_run_in(learn, "complete", &[0, 10, 20, 30], "");
+        assert!(matches!(run_state(learn), RunState::Changed(w) if w.contains("made in world quadruped-reach/1")));
         // The same files with another config: complete, but not this sweep's run.
         let mut other = learn.clone();
         other.cfg.eval.episodes = 3;

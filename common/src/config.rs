@@ -584,10 +584,25 @@ impl LearnerConfig {
     }
 }
 
+/// How continual backprop ranks the mature units of a layer (docs/algorithms/cbp.md, (C2)).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CbpUtility {
+    /// `mean_k |W_out[k,i]|`: what the paper's experiments computed (its per-unit tanh factor reduces
+    /// to one constant per layer on unbatched features).
+    #[default]
+    OutgoingWeights,
+    /// `mean_k |W_out[k,i]| · (1 − f̄_i²)`: the paper's formula as written; removes saturated units first.
+    ActivityWeighted,
+}
+
 /// Continual backpropagation (spec §4.2; quadruped defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CbpConfig {
+    /// Which units count as least useful (docs/algorithms/cbp.md).
+    #[serde(default)]
+    pub utility: CbpUtility,
     /// ρ, replacements per mature unit per step (quadruped 5e-4, manipulation 1e-5).
     #[serde(default = "d_rho")]
     pub replacement_rate: f32,
@@ -609,7 +624,7 @@ fn d_decay() -> f32 {
 }
 impl Default for CbpConfig {
     fn default() -> Self {
-        Self { replacement_rate: d_rho(), maturity: d_maturity(), decay: d_decay() }
+        Self { utility: CbpUtility::default(), replacement_rate: d_rho(), maturity: d_maturity(), decay: d_decay() }
     }
 }
 

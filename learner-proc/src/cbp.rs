@@ -1,21 +1,20 @@
-//! Continual backpropagation with the paper's tanh utility (spec §4.1–4.2, SEED `cbp_linear.py`),
-//! on every hidden layer of a network.
+//! Continual backpropagation on every hidden layer of a network (docs/algorithms/cbp.md).
 //!
 //! Per hidden layer `l` (incoming weights `W_l`, outgoing `W_{l+1}`):
-//! * every forward pass of the learner's own network folds the post-tanh features into an EMA,
-//!   `f ← η·f + (1−η)·h` ([`Cbp::observe`]; SEED's forward hook, no bias correction). Evaluation
-//!   runs on a frozen copy in eval-proc and does **not** touch it — a deliberate deviation from SEED,
-//!   whose evaluation rollouts share the training model's hooks;
-//! * once per update, after the gradient and before the optimizer step ([`Cbp::replace`]; SEED's
-//!   backward hook, output layer first): all ages grow by one; `ρ·|{age > m}|` is added to an
-//!   accumulator; when it reaches 1, `⌊acc⌋` mature units with the smallest utility
-//!   `u_i = mean_k |W_{l+1}[k,i]| · (1 − f_i²)` are replaced: `W_l[i,:] ~ U(±(5/3)·√(3/fan_in))`,
-//!   `b_l[i] = 0`, `W_{l+1}[:,i] = 0`, age 0. Traces and second moments are kept (as coded).
+//! * (C1) every forward pass of the learner's own network folds the post-tanh features into an EMA,
+//!   `f ← η·f + (1−η)·h` ([`Cbp::observe`]), from 0 and without bias correction. Evaluation runs on
+//!   a frozen copy in eval-proc and does not touch it;
+//! * once per update, after the gradient and before the optimizer step ([`Cbp::replace`], output
+//!   side first): every age grows by one, and `ρ·|{age > m}|` is added to an accumulator (C3); when
+//!   it reaches 1, the `⌊acc⌋` mature units of smallest utility (C2) are re-initialised (C4):
+//!   `W_l[i,:] ~ U(±(5/3)·√(3/fan_in))`, `b_l[i] = 0`, `W_{l+1}[:,i] = 0`, age 0. Traces and
+//!   second moments are kept.
 //!
-//! Gradients are those of the weights before any replacement (the spec's "practical port"). SEED
-//! replaces inside `backward()`, so there the gradient flowing *below* a replaced layer already sees
-//! the re-initialised incoming rows; we do not reproduce that ordering detail.
+//! The gradients applied after a replacement are those of the weights before it; the paper's code
+//! replaces during backpropagation, so the layers below a replaced one see a one-update-newer
+//! gradient there (docs/algorithms/cbp.md, "Order").
 
+use common::config::CbpUtility;
 use common::nn::init::uniform;
 use common::nn::{Activations, Layout};
 use common::rng::StreamRng;
@@ -24,6 +23,8 @@ use serde::{Deserialize, Serialize};
 /// CBP hyper-parameters (spec §4.2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CbpParams {
+    /// Which units count as least useful.
+    pub utility: CbpUtility,
     /// ρ: replacements per mature unit per update.
     pub replacement_rate: f32,
     /// m: a unit is mature when its age exceeds this.
@@ -41,7 +42,7 @@ pub struct CbpLayer {
     pub features: Vec<f32>,
     /// Utility computed at the last replacement decision.
     pub util: Vec<f32>,
-    /// Fractional replacements carried over (Python float in SEED, so f64).
+    /// Fractional replacements carried over (f64; f32 in the paper's code: only the rounding differs).
     pub accumulated: f64,
 }
 
@@ -120,7 +121,7 @@ impl Cbp {
             let n = n.min(eligible.len());
 
             let (inl, outl) = (&layout.layers[l], &layout.layers[l + 1]);
-            // u_i = mean_k |W_out[k, i]| · (1 − f_i²)   (mean, not the paper's sum; tanh branch)
+            // (C2) u_i = mean_k |W_out[k, i]| [· (1 − f_i²)]   (a mean, not the paper's sum: same ranking)
             let w_out = &params[outl.weight.clone()];
             let mut mag = vec![0.0f32; outl.fan_in];
             for row in w_out.chunks_exact(outl.fan_in) {
@@ -129,7 +130,10 @@ impl Cbp {
                 }
             }
             for ((u, &f), &m) in layer.util.iter_mut().zip(&layer.features).zip(&mag) {
-                *u = m / outl.fan_out as f32 * (1.0 - f * f);
+                *u = m / outl.fan_out as f32;
+                if self.params.utility == CbpUtility::ActivityWeighted {
+                    *u *= 1.0 - f * f;
+                }
             }
             // torch.topk(−util[eligible], n): the n smallest utilities, smallest first (ties by index).
             let mut order = eligible;

@@ -220,6 +220,7 @@ impl StreamLearner {
         let cbp = |layout: &Layout, index| {
             (method == Method::AdaptiveObGdCbp).then(|| {
                 let p = CbpParams {
+                    utility: cfg.cbp.utility,
                     replacement_rate: cfg.cbp.replacement_rate,
                     maturity: cfg.cbp.maturity,
                     decay: cfg.cbp.decay,

@@ -65,12 +65,13 @@ fn replacement_rate_and_maturity_over_100k_steps() {
 
 #[test]
 fn a_replaced_unit_is_reinitialised_with_zero_bias_and_outgoing_weights() {
+    use common::config::CbpUtility;
     use common::rng::{Role, rng_for};
     use learner_proc::cbp::{Cbp, CbpParams};
     let (_, arch) = small(Method::AdaptiveObGdCbp, 5, 2, 16, 2, false);
     let layout = Layout::new(&arch, Net::Critic);
     let mut params: Vec<f32> = (0..layout.len).map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.01).collect();
-    let p = CbpParams { replacement_rate: 0.1, maturity: 3, decay: 0.99 };
+    let p = CbpParams { utility: CbpUtility::ActivityWeighted, replacement_rate: 0.1, maturity: 3, decay: 0.99 };
     let mut cbp = Cbp::new(p, &layout, rng_for(1, Role::Cbp, 0));
     // Unit 5 of hidden layer 1 gets the smallest utility: zero outgoing weights.
     let out = &layout.layers[2];
@@ -107,4 +108,56 @@ fn a_replaced_unit_is_reinitialised_with_zero_bias_and_outgoing_weights() {
         }
         assert_eq!(params[inl.weight.start + u * inl.fan_in + r0], 0.0);
     }
+}
+
+#[test]
+fn the_utility_decides_whether_a_saturated_unit_or_a_weak_one_goes_first() {
+    use common::config::CbpUtility;
+    use common::rng::{Role, rng_for};
+    use learner_proc::cbp::{Cbp, CbpParams};
+    let (_, arch) = small(Method::AdaptiveObGdCbp, 5, 2, 16, 2, false);
+    let layout = Layout::new(&arch, Net::Critic);
+    let mut params: Vec<f32> = (0..layout.len).map(|i| 0.2 + ((i * 37 % 101) as f32) * 0.001).collect();
+    // In hidden layer 1, unit 3 has the weakest outgoing weights, unit 9 a saturated feature average.
+    let out = &layout.layers[2];
+    for k in 0..out.fan_out {
+        params[out.weight.start + k * out.fan_in + 3] = 0.01;
+    }
+    let first_replaced = |utility| {
+        let p = CbpParams { utility, replacement_rate: 0.1, maturity: 3, decay: 0.99 };
+        let mut cbp = Cbp::new(p, &layout, rng_for(1, Role::Cbp, 0));
+        cbp.layers[1].features[9] = 0.999;
+        let (mut w, mut list) = (params.clone(), Vec::new());
+        for _ in 0..4 {
+            cbp.replace(&layout, &mut w, &mut list);
+        }
+        list.iter().find(|r| r.layer == 1).expect("one replacement in layer 1").unit
+    };
+    assert_eq!(first_replaced(CbpUtility::OutgoingWeights), 3);
+    assert_eq!(first_replaced(CbpUtility::ActivityWeighted), 9);
+}
+
+/// The outgoing-weights utility ignores the feature average, so it makes the very updates the
+/// activity-weighted one makes when the average is held at 0 (η = 1): the committed `decay1`
+/// diagnostics are runs of today's default.
+#[test]
+fn outgoing_weights_is_activity_weighted_with_the_features_held_at_zero() {
+    use common::config::CbpUtility;
+    let run = |utility, decay| {
+        let (mut cfg, arch) = small(Method::AdaptiveObGdCbp, 8, 3, 32, 3, false);
+        (cfg.threads, cfg.cbp.utility, cfg.cbp.decay) = (1, utility, decay);
+        (cfg.cbp.replacement_rate, cfg.cbp.maturity) = (5e-3, 50);
+        let mut l = StreamLearner::new(&cfg, arch, 4).unwrap();
+        let stream = RandomStream::new(&arch, 500, 50, 1.0, 3);
+        let mut replaced = 0;
+        for t in 0..2000 {
+            let info = l.update(&stream.transition(t % 500));
+            replaced += info.actor.replacements + info.critic.replacements;
+        }
+        (replaced, l.actor_state().params.clone(), l.critic_state().params.clone())
+    };
+    let outgoing = run(CbpUtility::OutgoingWeights, 0.99);
+    assert!(outgoing.0 > 50, "{} replacements", outgoing.0);
+    assert!(outgoing == run(CbpUtility::ActivityWeighted, 1.0), "same replacements, same weights");
+    assert!(outgoing != run(CbpUtility::ActivityWeighted, 0.99), "the activity factor changes the ranking");
 }

@@ -26,7 +26,7 @@ from collections import deque
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
-BL = ROOT / "results/quadruped/broken-leg"
+BL = ROOT / "results/archive/world-v1/quadruped/broken-leg"
 DIAG = ROOT / "results/quadruped/diagnostics"
 WIDTH, MATURITY = 256, 1000
 STEPS = [0, 10_000, 20_000, 50_000, 100_000, 200_000, 300_000, 500_000]
