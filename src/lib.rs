@@ -8,6 +8,7 @@ pub mod evaluate;
 pub mod gauge;
 pub mod in_process;
 pub mod metrics;
+pub mod paper;
 pub mod pretrain;
 pub mod process;
 pub mod report;

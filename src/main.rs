@@ -79,14 +79,22 @@ enum Cmd {
     },
     /// Tables 1 and 2 (Markdown, CSV) and learning curves (PNG, SVG) of a sweep's runs.
     Report {
-        /// The sweep's results root, e.g. runs/quadruped-table1.
-        dir: PathBuf,
-        /// Where to write the report (default: the results root).
+        /// The sweep's results roots, e.g. results/quadruped/broken-leg results/quadruped/goal-shift.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write the report (default: the results root, when there is one).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Adaptation window M1: after-start (the changed world's evaluations) or seed-script (SEED's rule).
         #[arg(long, default_value = "after-start", value_parser = ["after-start", "seed-script"])]
         window: String,
+        /// Also write the reproduction page from the paper's numbers in this directory (table1.csv,
+        /// table2.csv, findings.toml), e.g. results/paper.
+        #[arg(long, requires = "page")]
+        paper: Option<PathBuf>,
+        /// Where the reproduction page goes, e.g. results/README.md.
+        #[arg(long, requires = "paper")]
+        page: Option<PathBuf>,
     },
     /// Evaluate a config's starting policy (its checkpoint, or a fresh network) once in the scenario's
     /// changed world, without learning: the "Pretrained Policy" rows.
@@ -261,12 +269,16 @@ fn real_main(command: Cmd) -> anyhow::Result<()> {
             streamrl::sweep::run(&jobs_list, &opts)?;
             Ok(())
         }
-        Cmd::Report { dir, out, window } => {
+        Cmd::Report { dirs, out, window, paper, page } => {
             let window = match window.as_str() {
                 "seed-script" => streamrl::metrics::Window::SeedScript,
                 _ => streamrl::metrics::Window::AfterStart,
             };
-            let r = streamrl::report::write(&dir, out.as_deref(), window)?;
+            // The page quotes the command that wrote it, as typed (paths relative to where it ran).
+            let command =
+                std::iter::once("streamrl".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
+            let page = paper.zip(page).map(|(paper, page)| streamrl::report::PageOptions { paper, page, command });
+            let r = streamrl::report::write(&dirs, out.as_deref(), window, page.as_ref())?;
             for l in &r.left_out {
                 eprintln!("streamrl: left out {l}");
             }

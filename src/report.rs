@@ -69,7 +69,8 @@ impl Column {
         Self { task: cfg.task.name.name(), scenario: metrics::scenario_name(cfg) }
     }
 
-    fn is_quadruped(&self) -> bool {
+    /// A column of the quadruped's table (Table 1).
+    pub fn is_quadruped(&self) -> bool {
         self.task == TASKS[0].0
     }
 
@@ -122,9 +123,32 @@ pub fn row_key(cfg: &RunConfig, evaluate_only: bool) -> RowKey {
         return RowKey { rank, label: label.into(), evaluate_only };
     }
     match ROWS.iter().position(|(n, _)| *n == name) {
-        Some(i) => RowKey { rank: i, label: ROWS[i].1.into(), evaluate_only },
+        Some(i) => RowKey { rank: i, label: format!("{}{}", ROWS[i].1, variant(cfg)), evaluate_only },
         None => RowKey { rank: ROWS.len() + 10, label: name.into(), evaluate_only },
     }
+}
+
+/// What sets a run's CBP apart from the method's defaults, as a label suffix, e.g. " (ρ = 1e-5)": such a
+/// run is its own row beside the method's, not another seed of it.
+fn variant(cfg: &RunConfig) -> String {
+    let (cbp, default) = (&cfg.learner.cbp, common::config::CbpConfig::default());
+    if cfg.learner.method != common::config::Method::AdaptiveObGdCbp || *cbp == default {
+        return String::new();
+    }
+    let mut parts = Vec::new();
+    if cbp.replacement_rate != default.replacement_rate {
+        parts.push(format!("ρ = {:e}", cbp.replacement_rate));
+    }
+    if cbp.utility != default.utility {
+        parts.push(format!("{} utility", cbp.utility.name()));
+    }
+    if cbp.maturity != default.maturity {
+        parts.push(format!("m = {}", cbp.maturity));
+    }
+    if cbp.decay != default.decay {
+        parts.push(format!("η = {}", cbp.decay));
+    }
+    format!(" ({})", parts.join(", "))
 }
 
 /// Column rank and label of a scenario preset name.
@@ -152,19 +176,25 @@ pub struct RunRecord {
     pub evals: Vec<EvalRow>,
     /// Metrics over M1 (none when M1 is empty).
     pub metrics: Option<RunMetrics>,
+    /// Wall time of the run (`run.json`), seconds.
+    pub wall_seconds: f64,
 }
 
-/// Read every run under `dir` (`<dir>/<experiment>/<seed>/`). Returns the complete runs and, for the
-/// others, a line saying why they were left out.
-pub fn collect(dir: &Path, window: Window) -> anyhow::Result<(Vec<RunRecord>, Vec<String>)> {
+/// Read every run under each of `dirs` (`<dir>/<experiment>/<seed>/`). Returns the complete runs and,
+/// for the others, a line saying why they were left out.
+pub fn collect(dirs: &[PathBuf], window: Window) -> anyhow::Result<(Vec<RunRecord>, Vec<String>)> {
     let mut runs = Vec::new();
     let mut left_out = Vec::new();
-    let mut exp_dirs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("reading {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_dir())
-        .collect();
-    exp_dirs.sort();
+    let mut exp_dirs: Vec<PathBuf> = Vec::new();
+    for dir in dirs {
+        let mut these: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir())
+            .collect();
+        these.sort();
+        exp_dirs.extend(these);
+    }
     for exp in exp_dirs {
         let mut seed_dirs: Vec<PathBuf> = std::fs::read_dir(&exp)?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -193,6 +223,14 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
     let evaluate_only = summary["mode"].as_str() == Some(evaluate::MODE);
     let cfg_path = dir.join("config.toml");
     let cfg = RunConfig::from_toml(&std::fs::read_to_string(&cfg_path)?, &cfg_path)?;
+    // Numbers from another version of the task's world are not this world's (runs from before versions
+    // were recorded were made in version 1).
+    let world = sim_proc::tasks::world_version(cfg.task.name);
+    let made_in =
+        summary["provenance"]["world"].as_str().map_or_else(|| format!("{}/1", cfg.task.name.name()), str::to_string);
+    if made_in != world {
+        bail!("made in world {made_in}, the task's world is now {world}");
+    }
     let evals = metrics::read_eval_csv(&dir.join("eval.csv"))?;
     // A rerun into the directory of a complete run that died without writing run.json leaves the old
     // run.json beside a partial eval.csv: count a run only with all its evaluations (as the sweep does).
@@ -210,6 +248,7 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
         cfg,
         evals,
         metrics,
+        wall_seconds: summary["wall_seconds"].as_f64().unwrap_or(0.0),
     }))
 }
 
@@ -242,6 +281,8 @@ pub struct Cell {
     pub masd: Option<MeanStd>,
     /// The runs' seeds.
     pub seeds: Vec<u64>,
+    /// The runs' metrics, in the order of `seeds`.
+    pub per_seed: Vec<RunMetrics>,
 }
 
 /// Tables 1 and 2 in numbers.
@@ -281,6 +322,7 @@ impl Tables {
                     mean: col(&|m| m.mean_success).expect("a cell has runs"),
                     masd: MeanStd::of(&masds),
                     seeds: v.iter().map(|(s, _)| *s).collect(),
+                    per_seed: v.iter().map(|(_, m)| *m).collect(),
                 },
             );
         }
@@ -804,15 +846,36 @@ pub struct ReportSummary {
     pub files: Vec<PathBuf>,
 }
 
-/// Read the runs under `dir` and write `table1.md`, `table1.csv` (`table3.*` when every run is a
+/// Where the reproduction page goes and what it is made from ([`crate::paper`]).
+#[derive(Debug, Clone)]
+pub struct PageOptions {
+    /// Directory with the paper's `table1.csv`, `table2.csv` and `findings.toml`.
+    pub paper: PathBuf,
+    /// The page to write, e.g. `results/README.md`.
+    pub page: PathBuf,
+    /// The command line, quoted on the page.
+    pub command: String,
+}
+
+/// Read the runs under `dirs` and write `table1.md`, `table1.csv` (`table3.*` when every run is a
 /// manipulation task, as in the paper), `table2.md`, `table2.csv`, `curves.png` and `curves.svg` into
-/// `out` (default `dir`).
-pub fn write(dir: &Path, out: Option<&Path>, window: Window) -> anyhow::Result<ReportSummary> {
-    let (runs, left_out) = collect(dir, window)?;
+/// `out` (default: the one dir), and the reproduction page when `page` says where.
+pub fn write(
+    dirs: &[PathBuf],
+    out: Option<&Path>,
+    window: Window,
+    page: Option<&PageOptions>,
+) -> anyhow::Result<ReportSummary> {
+    let (runs, left_out) = collect(dirs, window)?;
+    let names = || dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
     if runs.is_empty() {
-        bail!("no complete runs under {} ({} left out)", dir.display(), left_out.len());
+        bail!("no complete runs under {} ({} left out)", names(), left_out.len());
     }
-    let out = out.unwrap_or(dir);
+    let out = match (out, dirs) {
+        (Some(o), _) => o,
+        (None, [one]) => one.as_path(),
+        (None, _) => bail!("several results directories ({}): say where the report goes with --out", names()),
+    };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let tables = Tables::new(&runs);
     let mut files = Vec::new();
@@ -833,6 +896,9 @@ pub fn write(dir: &Path, out: Option<&Path>, window: Window) -> anyhow::Result<R
         let (png, svg) = (out.join("curves.png"), out.join("curves.svg"));
         plot_curves(&panels, &png, &svg)?;
         files.extend([png, svg]);
+    }
+    if let Some(p) = page {
+        files.push(crate::paper::write(&p.paper, &p.page, &tables, &runs, &left_out, &p.command)?);
     }
     Ok(ReportSummary { runs: runs.len(), left_out, files })
 }
@@ -884,7 +950,20 @@ mod tests {
             cfg: c,
             evals,
             metrics: m,
+            wall_seconds: 1.0,
         }
+    }
+
+    #[test]
+    fn a_cbp_run_off_the_defaults_is_a_row_of_its_own() {
+        let mut c = cfg("adaptive-obgd+cbp", "broken-leg", true, 0);
+        assert_eq!(row_key(&c, false).label, "AdaptiveObGD + CBP");
+        c.learner.cbp.replacement_rate = 1e-5;
+        let variant = row_key(&c, false);
+        assert_eq!(variant.label, "AdaptiveObGD + CBP (ρ = 1e-5)");
+        c.learner.cbp.utility = common::config::CbpUtility::ActivityWeighted;
+        assert_eq!(row_key(&c, false).label, "AdaptiveObGD + CBP (ρ = 1e-5, activity-weighted utility)");
+        assert_eq!(variant.rank, row_key(&cfg("adaptive-obgd+cbp", "broken-leg", true, 0), false).rank);
     }
 
     #[test]

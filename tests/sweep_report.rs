@@ -188,6 +188,40 @@ fn sweep_then_report_then_resume() {
     assert!(lines[1].starts_with("ObGD,") && lines[1].ends_with(",2"), "{}", lines[1]);
     assert!(lines[2].starts_with("AdaptiveObGD,") && lines[2].ends_with(",2"), "{}", lines[2]);
 
+    // The reproduction page: the paper's numbers beside ours, a finding judged from the two seeds,
+    // and the same bytes when written again.
+    let paper = dir.join("paper");
+    std::fs::create_dir_all(&paper).unwrap();
+    std::fs::write(
+        paper.join("table1.csv"),
+        "row,scenario,max,max_std,mean,mean_std\nObGD,broken-leg,0.936,0.030,0.644,0.032\n",
+    )
+    .unwrap();
+    std::fs::write(paper.join("table2.csv"), "row,scenario,masd,masd_std\nObGD,broken-leg,0.124,0.01\n").unwrap();
+    std::fs::write(
+        paper.join("findings.toml"),
+        "[[finding]]\nid = \"x\"\nclaim = \"ObGD beats AdaptiveObGD.\"\n\
+         compare = [{ higher = [\"ObGD\"], lower = [\"AdaptiveObGD\"] }]\nmetrics = [\"max\", \"masd\"]\n\
+         scenarios = [\"broken-leg\"]\nwhy_not = \"Because of X.\"\n\n\
+         [[finding]]\nid = \"y\"\nclaim = \"LN beats ObGD.\"\n\
+         compare = [{ higher = [\"AdaptiveObGD + LN\"], lower = [\"ObGD\"] }]\nmetrics = [\"max\"]\nscenarios = [\"broken-leg\"]\n",
+    )
+    .unwrap();
+    let page = dir.join("README.md");
+    let page_args = ["--paper", paper.to_str().unwrap(), "--page", page.to_str().unwrap()];
+    let mut args = vec!["report", out_s, "--out", report.to_str().unwrap()];
+    args.extend(page_args);
+    streamrl_ok(&dir, &args);
+    let text = std::fs::read_to_string(&page).unwrap();
+    assert!(text.contains("| ObGD | 0.936 ± 0.030 | "), "{text}");
+    assert!(text.contains("| AdaptiveObGD | – | "), "no paper numbers for a row the paper file lacks:\n{text}");
+    let verdict = ["**(x) holds**", "**(x) does not hold**"].into_iter().find(|v| text.contains(v));
+    assert!(verdict.is_some(), "finding x is measurable with two seeds per cell:\n{text}");
+    assert_eq!(text.contains("Because of X."), verdict == Some("**(x) does not hold**"), "{text}");
+    assert!(text.contains("**(y) not measurable**") && text.contains("no AdaptiveObGD + LN runs"), "{text}");
+    streamrl_ok(&dir, &args);
+    assert_eq!(std::fs::read_to_string(&page).unwrap(), text, "the page is written byte for byte again");
+
     let png = std::fs::read(report.join("curves.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "curves.png is not a PNG");
     let (w, h) = png_size(&png);

@@ -596,6 +596,16 @@ pub enum CbpUtility {
     ActivityWeighted,
 }
 
+impl CbpUtility {
+    /// The config name, e.g. `outgoing-weights`.
+    pub fn name(self) -> &'static str {
+        match self {
+            CbpUtility::OutgoingWeights => "outgoing-weights",
+            CbpUtility::ActivityWeighted => "activity-weighted",
+        }
+    }
+}
+
 /// Continual backpropagation (spec §4.2; quadruped defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
