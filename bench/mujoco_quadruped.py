@@ -2,7 +2,7 @@
 """MuJoCo baseline for `cargo bench -p sim-proc`: the same robot description, another engine.
 
 Loads sim-proc/assets/anymal_c.urdf with MuJoCo's URDF compiler and, through the MjSpec model-editing
-API, adds what the rapier world has (spec shared/specs/tasks.md sections 1, 2, 7):
+API, adds what the rapier world has (docs/tasks/common.md, docs/tasks/quadruped-reach.md):
   * a floor plane at z = 0 and a free joint on the base, base at z = 0.545 in the standing keyframe;
   * the gravity arrangement: only the original base link's 6.222 kg feel gravity (legs gravcomp = 1,
     the composite base gravcomp = 1 - 6.222/26.37317; MuJoCo applies it at the composite COM);

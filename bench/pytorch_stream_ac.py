@@ -2,7 +2,7 @@
 """PyTorch reference of one Stream-AC step, timed single-threaded, for the side-by-side with
 `cargo bench -p learner-proc`.
 
-A port of the paper's code path (specs/stream-ac.md §1–2): SEED's ActorMeanLN / CriticLN (3 × 256,
+A port of the paper's code path (docs/algorithms/stream-ac.md): SEED's ActorMeanLN / CriticLN (3 × 256,
 LayerNorm before tanh, state-independent log-std), SDRL's sparse init and AdaptiveObGD (or ObGD), and
 SEED's `sample_action` + `update_params` — the same network and update the Rust learner runs. One step =
 sample an action for s, then update on (s, a, r, s', done), with numpy inputs converted as SEED does.

@@ -1,5 +1,5 @@
 //! Evaluate a config's starting policy once, with no learning: the "Pretrained Policy" rows of the
-//! paper's Table 1 (spec `stream-ac.md` §6).
+//! paper's Table 1 (docs/experiment.md).
 //!
 //! The policy is the config's `learner.pretrained` checkpoint, or — when none is set — the fresh
 //! sparse-initialised actor a stream run of that config and seed would start from (labelled as such in

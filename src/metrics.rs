@@ -1,4 +1,4 @@
-//! The paper's adaptation metrics, computed from a run's `eval.csv` (spec `stream-ac.md` §5.1 item 6):
+//! The paper's adaptation metrics, computed from a run's `eval.csv` (docs/experiment.md, "Metrics"):
 //! max and mean success rate over the adaptation window M1, the mean absolute successive difference
 //! (MASD) over M1, and mean ± std over seeds.
 //!
@@ -6,11 +6,11 @@
 //! is active. Here an evaluation belongs to M1 iff the world it evaluated is the changed one, i.e. iff
 //! [`ScenarioConfig::world_step_for_eval`]`(step) >= start`, where `start` is the scenario's first
 //! perturbed transition. With the paper's schedule (start 500,000, evaluations every 10,000 steps) that
-//! is the evaluations at 510k … 2M, 150 of them (spec §6); the evaluation at exactly 500k still sees the
+//! is the evaluations at 510k … 2M, 150 of them (docs/experiment.md); the evaluation at exactly 500k still sees the
 //! unchanged world and is not in M1. With `start = 0` (batch PPO without warm start) the evaluation of
 //! the initial weights is in M1. The window runs to the end of the run.
 //!
-//! SEED's analysis script (`analyze_data.py`, spec §5.1 item 6) differs: it starts the window at the
+//! SEED's analysis script (`analyze_data.py`, docs/experiment.md, "Metrics") differs: it starts the window at the
 //! first evaluation with step ≥ start **and** success < 0.5 (index 0 for PPO without warm start). So it
 //! may include the evaluation at exactly `start` (unchanged world) and it skips the first adaptation
 //! evaluations for as long as the policy still succeeds at least half of the time. That rule is
@@ -276,7 +276,7 @@ mod tests {
         let all = read_eval_csv(&dir.file(&csv_text(&rows, 500_000))).unwrap();
         assert_eq!(all.len(), 201);
         let w = adaptation_window(&all, Some(500_000), Window::AfterStart);
-        assert_eq!(w.len(), 150, "spec §6: evaluations at 510k … 2M");
+        assert_eq!(w.len(), 150, "docs/experiment.md: evaluations at 510k … 2M");
         assert_eq!((w[0].step, w[149].step), (510_000, 2_000_000));
     }
 

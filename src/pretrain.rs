@@ -1,5 +1,5 @@
 //! `streamrl pretrain`: batch-PPO pretraining on the unchanged task with many worlds stepped in parallel
-//! (spec `stream-ac.md` §5.1 phase 1), producing the policy every stream run starts from.
+//! (docs/algorithms/ppo.md), producing the policy every stream run starts from.
 //!
 //! Each iteration collects `num_steps` transitions from each of `num_envs` worlds (the worlds step on
 //! rayon threads; policy and value run as batched faer products), then runs the PPO update

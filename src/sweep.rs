@@ -17,7 +17,7 @@
 //! ```toml
 //! out = "runs/quadruped-table1"      # results root: <out>/<experiment>/<seed>/ ("…/{scenario}" allowed)
 //! jobs = 1                           # runs at a time (--jobs overrides)
-//! seeds = [0, 1, 2, 3, 4]            # default 0..=4 (spec §5.1 item 5)
+//! seeds = [0, 1, 2, 3, 4]            # default 0..=4 (docs/experiment.md, "Seeds")
 //! scenarios = ["broken-leg", "goal-shift", "slippery-floor"]   # what `{scenario}` expands to
 //! runs = [                           # stream (or PPO) runs: one config per line
 //!     "configs/quadruped/{scenario}-adam.toml",

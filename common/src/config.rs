@@ -1,8 +1,8 @@
 //! The run configuration: one TOML file = one run (serde, `deny_unknown_fields` everywhere).
 //!
-//! Defaults are the paper's (spec `stream-ac.md` §2.5, §5, §7). A file is read with [`RunConfig::load`],
-//! which parses, fills method-dependent defaults ([`RunConfig::resolve`]) and validates; every error names
-//! the file and the field and says what was expected.
+//! Defaults are the paper's (docs/algorithms/stream-ac.md, "Defaults"; docs/experiment.md). A file is read with
+//! [`RunConfig::load`], which parses, fills method-dependent defaults ([`RunConfig::resolve`]) and validates; every
+//! error names the file and the field and says what was expected.
 
 use std::path::{Path, PathBuf};
 
@@ -74,7 +74,7 @@ pub struct RunConfig {
     pub supervisor: SupervisorConfig,
 }
 
-/// Task names (spec `tasks.md`).
+/// Task names (docs/tasks/).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TaskName {
@@ -87,8 +87,8 @@ pub enum TaskName {
 }
 
 impl TaskName {
-    /// (observation, action) sizes (spec `tasks.md` §2.4, §3.4, §4.4), known without building a world
-    /// so the learner never depends on the simulator.
+    /// (observation, action) sizes (docs/tasks/quadruped-reach.md; docs/tasks/push-cube.md;
+    /// docs/tasks/transport-box.md), known without building a world so the learner never depends on the simulator.
     pub fn dims(self) -> (usize, usize) {
         match self {
             TaskName::QuadrupedReach => (35, 12),
@@ -106,7 +106,8 @@ impl TaskName {
         }
     }
 
-    /// Episode length the task is registered with (spec `tasks.md` §2.1, §3.1, §4.1).
+    /// Episode length the task is registered with (docs/tasks/quadruped-reach.md; docs/tasks/push-cube.md;
+    /// docs/tasks/transport-box.md).
     pub fn default_max_episode_steps(self) -> u32 {
         match self {
             TaskName::QuadrupedReach => 200,
@@ -165,7 +166,7 @@ impl ScenarioConfig {
 
     /// The stream step whose world an evaluation of the weights after `k` updates sees: `k − 1`, the
     /// last transition they learned from (0 for the initial weights), so the evaluation at
-    /// `k = start` is still unperturbed, as in the paper (spec `stream-ac.md` §6).
+    /// `k = start` is still unperturbed, as in the paper (docs/experiment.md).
     pub fn world_step_for_eval(k: u64) -> u64 {
         k.saturating_sub(1)
     }
@@ -174,19 +175,19 @@ impl ScenarioConfig {
 /// Names accepted by `scenario.preset`.
 pub const SCENARIO_PRESETS: &[&str] = &["none", "broken-leg", "slippery-floor", "goal-shift", "impaired-joints"];
 
-/// The paper's warm-start length (spec §5.1 item 2).
+/// The paper's warm-start length (docs/experiment.md, "Phases").
 pub const PAPER_WARM_START: u64 = 500_000;
 
 /// One change to the robot or its world, active for stream steps `start <= t < end`.
 ///
 /// Stream step `t` is the 0-based index of a transition: the perturbation acts on transition `t` iff
 /// it is active at `t`. An evaluation of the weights after `k` updates sees the world as transition
-/// `k − 1` saw it (so the evaluation at `k = start` is still unperturbed, as in the paper, spec §6).
+/// `k − 1` saw it (so the evaluation at `k = start` is still unperturbed, as in the paper, docs/experiment.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", try_from = "PerturbationTable")]
 pub enum Perturbation {
     /// Zero these action indices before they reach the drives (the learner still learns from the
-    /// action it intended). Broken leg: `[2, 6, 10]` (spec §5.3).
+    /// action it intended). Broken leg: `[2, 6, 10]` (docs/tasks/scenarios.md).
     ActionMask {
         /// First active stream step.
         start: u64,
@@ -368,7 +369,7 @@ impl Perturbation {
     }
 }
 
-/// Expand a scenario preset into the paper's perturbations for `task` (spec §5.3, §5.4, §5.5).
+/// Expand a scenario preset into the paper's perturbations for `task` (docs/tasks/scenarios.md).
 pub fn preset_perturbations(task: TaskName, preset: &str, start: u64) -> Result<Vec<Perturbation>, String> {
     use Perturbation::*;
     let p = match (preset, task) {
@@ -390,28 +391,29 @@ pub fn preset_perturbations(task: TaskName, preset: &str, start: u64) -> Result<
     Ok(p)
 }
 
-/// Learning methods, with the paper's names (spec §1, §3, §4, §5.6).
+/// Learning methods, with the paper's names (docs/algorithms/stream-ac.md; docs/algorithms/adam.md;
+/// docs/algorithms/cbp.md; docs/algorithms/ppo.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Method {
-    /// Adam TD(0) advantage actor-critic (spec §3).
+    /// Adam TD(0) advantage actor-critic (docs/algorithms/adam.md).
     #[serde(rename = "adam")]
     Adam,
-    /// Stream-AC(λ) with ObGD (spec §1.2).
+    /// Stream-AC(λ) with ObGD (docs/algorithms/obgd.md (O1)–(O5)).
     #[serde(rename = "obgd")]
     ObGd,
-    /// Stream-AC(λ) with AdaptiveObGD (spec §1.3).
+    /// Stream-AC(λ) with AdaptiveObGD (docs/algorithms/obgd.md (O6)–(O10)).
     #[serde(rename = "adaptive-obgd")]
     AdaptiveObGd,
-    /// AdaptiveObGD with continual backpropagation (spec §4).
+    /// AdaptiveObGD with continual backpropagation (docs/algorithms/cbp.md).
     #[serde(rename = "adaptive-obgd+cbp")]
     AdaptiveObGdCbp,
-    /// AdaptiveObGD on LayerNorm networks (spec §2.4).
+    /// AdaptiveObGD on LayerNorm networks (docs/algorithms/layernorm.md).
     #[serde(rename = "adaptive-obgd+ln")]
     AdaptiveObGdLn,
-    /// Batch PPO adaptation after a warm start, single world, 2048-step rollouts (spec §5.6).
+    /// Batch PPO adaptation after a warm start, single world, 2048-step rollouts (docs/algorithms/ppo.md).
     #[serde(rename = "ppo")]
     Ppo,
-    /// Batch PPO adaptation from step 0, no warm start (spec §5.6).
+    /// Batch PPO adaptation from step 0, no warm start (docs/algorithms/ppo.md).
     #[serde(rename = "ppo-no-warm-start")]
     PpoNoWarmStart,
 }
@@ -450,10 +452,10 @@ pub struct LearnerConfig {
     /// Pretrained checkpoint (safetensors); none starts from a sparse-initialised network.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pretrained: Option<PathBuf>,
-    /// Hidden width (spec §2.4: 256).
+    /// Hidden width (docs/algorithms/stream-ac.md (S1)–(S3): 256).
     #[serde(default = "d_hidden")]
     pub hidden: usize,
-    /// Hidden layers (spec §2.4: 3).
+    /// Hidden layers (docs/algorithms/stream-ac.md (S1)–(S3): 3).
     #[serde(default = "d_hidden_layers")]
     pub hidden_layers: usize,
     /// Step size α (ObGD family 1.0, Adam 3e-8).
@@ -486,10 +488,10 @@ pub struct LearnerConfig {
     /// Sparse-init sparsity of a fresh network.
     #[serde(default = "d_sparsity")]
     pub sparsity: f32,
-    /// Welford observation normalisation (spec §2.3; off in the paper).
+    /// Welford observation normalisation (docs/algorithms/stream-ac.md (S9), (S10); off in the paper).
     #[serde(default)]
     pub normalize_obs: bool,
-    /// Reward scaling by the std of the discounted return (spec §2.3; off in the paper).
+    /// Reward scaling by the std of the discounted return (docs/algorithms/stream-ac.md (S9), (S10); off in the paper).
     #[serde(default)]
     pub scale_reward: bool,
     /// Continual-backprop options (used by `adaptive-obgd+cbp`).
@@ -499,7 +501,7 @@ pub struct LearnerConfig {
     #[serde(default)]
     pub adam: AdamConfig,
     /// Batch-PPO options (used by `ppo` and `ppo-no-warm-start`); unset fields take the method's
-    /// paper values (spec §5.6).
+    /// paper values (docs/algorithms/ppo.md).
     #[serde(default)]
     pub ppo: PpoSettings,
     /// Threads of the learner: 2 runs the critic's half of every step on a second core (each
@@ -561,7 +563,7 @@ impl LearnerConfig {
         c
     }
 
-    /// Fill method-dependent defaults (spec §2.5, §3).
+    /// Fill method-dependent defaults (docs/algorithms/stream-ac.md, "Defaults"; docs/algorithms/adam.md).
     pub fn fill_defaults(&mut self) {
         let adam = self.method == Method::Adam;
         self.lr.get_or_insert(if adam { 3e-8 } else { 1.0 });
@@ -596,7 +598,7 @@ pub enum CbpUtility {
     ActivityWeighted,
 }
 
-/// Continual backpropagation (spec §4.2; quadruped defaults).
+/// Continual backpropagation (docs/algorithms/cbp.md; quadruped defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CbpConfig {
@@ -628,7 +630,7 @@ impl Default for CbpConfig {
     }
 }
 
-/// Adam TD(0) A2C (spec §3). The two `as coded` switches reproduce the paper's code; set them to false
+/// Adam TD(0) A2C (docs/algorithms/adam.md). The two `as coded` switches reproduce the paper's code; set them to false
 /// for the textbook update.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -677,7 +679,7 @@ impl Default for AdamConfig {
     }
 }
 
-/// PPO hyperparameters, resolved (spec §5.1 phase 1 for pretraining, §5.6 for the adaptation
+/// PPO hyperparameters, resolved (docs/algorithms/ppo.md for pretraining, docs/algorithms/ppo.md for the adaptation
 /// baselines). CleanRL/ManiSkill-style PPO: GAE, clipped surrogate, value loss, one Adam over all
 /// parameters, global gradient-norm clip, target-KL early stop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -721,7 +723,7 @@ pub struct PpoConfig {
 }
 
 impl PpoConfig {
-    /// SEED `batch_ppo_pretrain.py` (spec §5.1 phase 1): lr 3e-4, 16-step rollouts, 32 minibatches,
+    /// SEED `batch_ppo_pretrain.py` (docs/algorithms/ppo.md): lr 3e-4, 16-step rollouts, 32 minibatches,
     /// 8 epochs, clip 0.2, no value clipping, ent 0, vf 0.5, grad-norm 0.5, target KL 0.1; every
     /// episode end bootstrapped with V(final observation) (see [`PpoConfig::bootstrap_terminated`]).
     pub fn pretrain() -> Self {
@@ -745,7 +747,7 @@ impl PpoConfig {
         }
     }
 
-    /// Batch PPO with warm start (`ppo`, spec §5.6, older SEED file, unconfirmed): lr 3e-8, 2048-step
+    /// Batch PPO with warm start (`ppo`, docs/algorithms/ppo.md, older SEED file, unconfirmed): lr 3e-8, 2048-step
     /// rollouts, 128 minibatches, 10 epochs, ent 0.001, no target KL, unclipped value loss, no
     /// truncation bootstrap.
     pub fn adapt_warm_start() -> Self {
@@ -763,7 +765,7 @@ impl PpoConfig {
         }
     }
 
-    /// Batch PPO without warm start (`ppo-no-warm-start`, spec §5.6): lr 3e-6, 2048-step rollouts,
+    /// Batch PPO without warm start (`ppo-no-warm-start`, docs/algorithms/ppo.md): lr 3e-6, 2048-step rollouts,
     /// 8 minibatches, 4 epochs, clipped value loss, ent 0, target KL 0.015, truncations bootstrapped.
     pub fn adapt_no_warm_start() -> Self {
         Self {
@@ -946,7 +948,7 @@ impl LearnerConfig {
     }
 }
 
-/// `streamrl pretrain`: batch-PPO pretraining on the unchanged task (spec §5.1 phase 1).
+/// `streamrl pretrain`: batch-PPO pretraining on the unchanged task (docs/algorithms/ppo.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PretrainConfig {
@@ -1108,7 +1110,7 @@ pub enum EvalActions {
     Mean,
 }
 
-/// Frozen-weight evaluation (spec §5.1 item 4).
+/// Frozen-weight evaluation (docs/experiment.md, "Evaluation").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvalConfig {

@@ -2,7 +2,7 @@
 //! QoS in one place, zero-copy send helpers and the waiting strategies.
 //!
 //! Knows the wire types, nothing of physics or learning. iceoryx2 notes and measured latencies:
-//! `specs/crates.md` §1.
+//! docs/architecture.md, "iceoryx2: what was measured".
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -499,7 +499,8 @@ impl Waiter {
 
 /// Wait for a message: `try_receive` until it yields, spinning and/or blocking on `listener` per
 /// `waiter`. Notifications are drained whenever a message is taken, so they never pile up in the
-/// socket (crates.md §1.3 pitfall). Returns `Interrupted` once `stop` is set, `Timeout` after `timeout`.
+/// socket (the pitfall in docs/architecture.md, "iceoryx2: what was measured"). Returns `Interrupted` once
+/// `stop` is set, `Timeout` after `timeout`.
 fn wait_for<S>(
     mut try_receive: impl FnMut() -> Result<Option<S>, IpcError>,
     listener: &Listener<Ipc>,

@@ -18,7 +18,7 @@ pub enum Role {
     /// Fresh network initialisation.
     Init = 3,
     /// Evaluation worlds and their action noise; `index` = evaluation number or 0 for "every
-    /// evaluation alike" (the paper re-seeds every evaluation identically, spec §5.1 item 4).
+    /// evaluation alike" (the paper re-seeds every evaluation identically, docs/experiment.md, "Evaluation").
     Eval = 4,
     /// Continual backprop's re-initialisation of units.
     Cbp = 5,

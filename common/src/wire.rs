@@ -2,7 +2,7 @@
 //!
 //! Every message carries [`PROTOCOL_VERSION`]; a receiver checks it (and lengths, finiteness and
 //! dimensions) with the `validate` methods before using anything, and refuses with an error naming both
-//! values. The stream is lockstep (ARCHITECTURE.md): sim-proc sends `Step{seq}`, learner-proc answers
+//! values. The stream is lockstep (docs/protocol.md): sim-proc sends `Step{seq}`, learner-proc answers
 //! `Action{seq}` with the same `seq`.
 
 use iceoryx2::prelude::*;

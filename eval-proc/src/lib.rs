@@ -1,10 +1,10 @@
 //! Frozen-weight evaluation: run `eval.episodes` episodes of a snapshot of the actor in an evaluation
-//! world that applies the scenario schedule as of the snapshot's step (spec `stream-ac.md` §5.1 item 4).
+//! world that applies the scenario schedule as of the snapshot's step (docs/experiment.md, "Evaluation").
 //!
 //! Evaluation never updates weights and never touches the learner's state. As in the paper, every
 //! evaluation starts from the same seeded sequence of episodes (so successive evaluations differ only by
 //! the weights and the world's schedule); unlike the paper's code it uses its own world, so the training
-//! stream is never disturbed (spec §2.6 "as coded" notes).
+//! stream is never disturbed (docs/algorithms/stream-ac.md, "Differences from the paper's code").
 
 #![warn(missing_docs)]
 
@@ -128,7 +128,7 @@ impl Evaluator {
         let world_step = ScenarioConfig::world_step_for_eval(step);
         self.env.set_stream_step(world_step);
         let phase = self.env.phase();
-        // Same episodes at every evaluation (the paper re-seeds each one, spec §5.1 item 4).
+        // Same episodes at every evaluation (the paper re-seeds each one, docs/experiment.md, "Evaluation").
         let mut world_rng = rng_for(self.seed, Role::Eval, 0);
         let mut action_rng = rng_for(self.seed, Role::Eval, 1);
         let log_std = log_std_of(&self.arch, params).to_vec();

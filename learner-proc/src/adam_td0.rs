@@ -1,5 +1,5 @@
 //! The paper's "Adam" row: streaming TD(0) advantage actor-critic with two `torch.optim.Adam`
-//! (spec §3, SEED `stream_ac_training_adapt_quad_adam.py`).
+//! (docs/algorithms/adam.md, SEED `stream_ac_training_adapt_quad_adam.py`).
 //!
 //! Per transition, with `δ = r + γ·V(s')·mask − V(s)`:
 //! * critic loss `½δ²`. **As coded**, `V(s')` is not detached, so the gradient is

@@ -1,5 +1,5 @@
-//! AdaptiveObGD (spec §1.3, SDRL `optim.py` `AdaptiveObGD`): ObGD on the trace normalised by an
-//! Adam-style second moment of the *update* `δ·z`.
+//! AdaptiveObGD (docs/algorithms/obgd.md (O6)–(O10), SDRL `optim.py` `AdaptiveObGD`): ObGD on the trace normalised by
+//! an Adam-style second moment of the *update* `δ·z`.
 //!
 //! Per step: `counter += 1` (never reset); `z ← γλ z + ∇`; `v ← β2·v + (1−β2)·(δ·z)²`;
 //! `v̂ = v/(1 − β2^counter)`; norm `Σ|z/√(v̂ + ε)|` (ε inside the square root); the ObGD bound

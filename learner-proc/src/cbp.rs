@@ -20,7 +20,7 @@ use common::nn::{Activations, Layout};
 use common::rng::StreamRng;
 use serde::{Deserialize, Serialize};
 
-/// CBP hyper-parameters (spec §4.2).
+/// CBP hyper-parameters (docs/algorithms/cbp.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CbpParams {
     /// Which units count as least useful.

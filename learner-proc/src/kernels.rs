@@ -1,8 +1,8 @@
 //! The learner's fused hot loops: free functions over slices, written over explicit vectors
 //! ([`Simd`]) and compiled per [`Isa`](common::nn::Isa) by [`multiversion!`].
 //!
-//! One stream step touches each network's weights in two passes (ARCHITECTURE: "single passes over
-//! memory"):
+//! One stream step touches each network's weights in two passes (docs/architecture.md, "Kernels":
+//! single passes over memory):
 //! * **pass A** (forward, [`common::nn::mlp::forward_k`]): the previous step's deferred update is
 //!   applied to a weight row ([`SgdRows`], [`AdaptiveRows`], [`AdamRows`]) right before the row's dot
 //!   products read it;
@@ -34,7 +34,7 @@ fn st<S: Simd>(v: S::V, s: &mut [f32], j: usize) {
 }
 
 // ------------------------------------------------------------------------------------------------
-// ObGD (spec §1.2): z ← γλ·z + g, Σ|z|; deferred w ← w + c·z (c = α_eff·δ), z ← 0 on reset.
+// ObGD (docs/algorithms/obgd.md (O1)–(O5)): z ← γλ·z + g, Σ|z|; deferred w ← w + c·z (c = α_eff·δ), z ← 0 on reset.
 // ------------------------------------------------------------------------------------------------
 
 /// Load at `j`: a whole vector if `FULL`, else the zero-padded rest.
@@ -203,8 +203,8 @@ fn apply_sgd_impl<S: Simd>(w: &mut [f32], z: &mut [f32], c: f32, reset: bool) {
 }
 
 multiversion!(
-    /// Apply a deferred ObGD step element-wise: `w ← w + c·z`, then `z ← 0` if `reset` (spec §1.2:
-    /// the trace is reset after the update).
+    /// Apply a deferred ObGD step element-wise: `w ← w + c·z`, then `z ← 0` if `reset` (docs/algorithms/obgd.md
+    /// (O1)–(O5): the trace is reset after the update).
     pub fn apply_sgd[](w: &mut [f32], z: &mut [f32], c: f32, reset: bool) -> () = apply_sgd_impl[]
 );
 
@@ -234,7 +234,7 @@ impl RowApply for SgdRows<'_> {
 }
 
 // ------------------------------------------------------------------------------------------------
-// AdaptiveObGD (spec §1.3): z ← γλ·z + g; v ← β2·v + (1−β2)·(δz)²; v̂ = v/(1−β2^t);
+// AdaptiveObGD (docs/algorithms/obgd.md (O6)–(O10)): z ← γλ·z + g; v ← β2·v + (1−β2)·(δz)²; v̂ = v/(1−β2^t);
 // norm Σ|z/√(v̂+ε)|; deferred w ← w + c·z/√(v̂+ε), z ← 0 on reset (v kept).
 // ------------------------------------------------------------------------------------------------
 
@@ -463,7 +463,7 @@ fn apply_adaptive_impl<S: Simd>(w: &mut [f32], z: &mut [f32], v: &[f32], c: f32,
 
 multiversion!(
     /// Apply a deferred AdaptiveObGD step element-wise: `w ← w + c·z/√(v·ibc + ε)`, then `z ← 0` if
-    /// `reset` (the second moment is kept, spec §1.3).
+    /// `reset` (the second moment is kept, docs/algorithms/obgd.md (O6)–(O10)).
     pub fn apply_adaptive[](w: &mut [f32], z: &mut [f32], v: &[f32], c: f32, ibc: f32, eps: f32, reset: bool) -> ()
         = apply_adaptive_impl[]
 );
@@ -502,7 +502,7 @@ impl RowApply for AdaptiveRows<'_> {
 }
 
 // ------------------------------------------------------------------------------------------------
-// Adam (spec §3, PyTorch's single-tensor Adam): m ← m + (1−β1)(g − m); v ← β2·v + (1−β2)·g²;
+// Adam (docs/algorithms/adam.md, PyTorch's single-tensor Adam): m ← m + (1−β1)(g − m); v ← β2·v + (1−β2)·g²;
 // w ← w − (lr/bc1)·m/(√v/√bc2 + ε). The weight gradient of one sample is rank K (K = 1, or 2 for the
 // as-coded residual critic), g[i,j] = Σ_k u_k[i]·x_k[j], so it is recomputed in pass A instead of stored.
 // ------------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-//! learner-proc library: the Stream-AC learner of spec `stream-ac.md` §1–4 — one actor-critic
+//! learner-proc library: the Stream-AC learner of docs/algorithms/stream-ac.md — one actor-critic
 //! update per transition with ObGD, AdaptiveObGD (+CBP, +LayerNorm) or Adam TD(0).
 //!
 //! * [`stream_ac`]: [`StreamLearner`], the per-transition update.
@@ -35,7 +35,8 @@ pub use stream_ac::{Optimizer, StreamLearner};
 pub struct Transition<'a> {
     /// Observation `s` the action was taken in.
     pub obs: &'a [f32],
-    /// The policy's intended action: unclipped and unmasked (spec §1.4, §2.6).
+    /// The policy's intended action: unclipped and unmasked (docs/algorithms/stream-ac.md (S2), (S5)–(S8);
+    /// docs/tasks/scenarios.md).
     pub action: &'a [f32],
     /// Reward.
     pub reward: f32,
@@ -43,7 +44,8 @@ pub struct Transition<'a> {
     pub next_obs: &'a [f32],
     /// The episode ended in a terminal state.
     pub terminated: bool,
-    /// The episode hit its time limit (treated as terminal: no bootstrap, trace reset; spec §1.4).
+    /// The episode hit its time limit (treated as terminal: no bootstrap, trace reset; docs/algorithms/stream-ac.md
+    /// (S5)–(S8)).
     pub truncated: bool,
 }
 

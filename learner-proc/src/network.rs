@@ -28,14 +28,14 @@ use crate::kernels::{
 pub enum Pending {
     /// Nothing pending.
     None,
-    /// ObGD: `θ ← θ + c·z`, then `z ← 0` if `reset` (spec §1.2).
+    /// ObGD: `θ ← θ + c·z`, then `z ← 0` if `reset` (docs/algorithms/obgd.md (O1)–(O5)).
     ObGd {
         /// `α_eff·δ`.
         c: f32,
         /// Episode ended: clear the trace after the update.
         reset: bool,
     },
-    /// AdaptiveObGD: `θ ← θ + c·z/√(v·ibc + ε)`, then `z ← 0` if `reset` (spec §1.3).
+    /// AdaptiveObGD: `θ ← θ + c·z/√(v·ibc + ε)`, then `z ← 0` if `reset` (docs/algorithms/obgd.md (O6)–(O10)).
     Adaptive {
         /// `α_eff·δ`.
         c: f32,
@@ -46,7 +46,7 @@ pub enum Pending {
         /// Episode ended.
         reset: bool,
     },
-    /// Adam with the gradient held in [`AdamGrad`] (spec §3).
+    /// Adam with the gradient held in [`AdamGrad`] (docs/algorithms/adam.md).
     Adam(AdamCoeffs),
 }
 

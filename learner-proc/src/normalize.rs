@@ -1,5 +1,5 @@
-//! Observation normalisation and reward scaling (spec §2.3, SDRL `normalization_wrappers.py`).
-//! Both are off by default, as in the paper's runs.
+//! Observation normalisation and reward scaling (docs/algorithms/stream-ac.md (S9), (S10), SDRL
+//! `normalization_wrappers.py`). Both are off by default, as in the paper's runs.
 //!
 //! The SDRL versions are environment wrappers that see each observation once, when the env emits
 //! it. Here the learner sees the stream through `act(s)` and `update(s, a, r, s')`, where an

@@ -1,4 +1,4 @@
-//! Overshooting-bounded gradient descent (spec §1.2, SDRL `optim.py` `ObGD`).
+//! Overshooting-bounded gradient descent (docs/algorithms/obgd.md (O1)–(O5), SDRL `optim.py` `ObGD`).
 //!
 //! Per step, with the trace `z ← γλ z + ∇` over **all** parameters of the network:
 //! `δ̄ = max(|δ|, 1)`, `dot = δ̄·‖z‖₁·α·κ`, `α_eff = α/dot` if `dot > 1` else `α`,
@@ -38,7 +38,7 @@ impl ObGd {
         TraceRule::Sgd { gl: self.trace_decay() }
     }
 
-    /// `α_eff = min(α, 1/(κ·δ̄·‖z‖₁))`, written as the code computes it (spec §1.2).
+    /// `α_eff = min(α, 1/(κ·δ̄·‖z‖₁))`, written as the code computes it (docs/algorithms/obgd.md (O1)–(O5)).
     pub fn step_size(&self, delta: f32, z_norm: f64) -> f32 {
         effective_step(self.lr, self.kappa, delta, z_norm)
     }

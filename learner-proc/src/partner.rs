@@ -1,5 +1,5 @@
 //! A second thread that runs one half of a fork-join: the critic's work while the calling thread
-//! does the actor's (crates.md: each network's weights and traces fit one core's 2 MB L2, both do
+//! does the actor's (docs/architecture.md, "Kernels": each network's weights and traces fit one core's 2 MB L2, both do
 //! not).
 //!
 //! [`Partner::join`] is a scoped join: it returns only when both halves are done, so the worker may

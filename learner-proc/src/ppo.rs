@@ -1,11 +1,11 @@
-//! Batch PPO in the style of the paper's code (CleanRL / ManiSkill `ppo.py`; spec `stream-ac.md` §5.1
-//! phase 1 and §5.6): a rollout of `num_steps × num_envs` transitions, GAE(λ), then `update_epochs`
-//! epochs of shuffled minibatches with the clipped surrogate, a (optionally clipped) value loss and an
+//! Batch PPO in the style of the paper's code (CleanRL / ManiSkill `ppo.py`; docs/algorithms/ppo.md
+//! (P1)–(P8), pretraining and the adaptation baselines): a rollout of `num_steps × num_envs` transitions, GAE(λ), then
+//! `update_epochs` epochs of shuffled minibatches with the clipped surrogate, a (optionally clipped) value loss and an
 //! entropy bonus, one Adam over all parameters after a global gradient-norm clip, and a target-KL early
 //! stop. Same networks and flat layout as the stream learners, so a pretrained policy streams unchanged.
 //!
-//! Minibatch passes are faer matrix–matrix products ([`common::nn::batch`]); the per-row loss code is
-//! plain slices.
+//! Minibatch passes are row-by-row products on our kernels ([`common::nn::batch`]); the per-row loss code
+//! is plain slices.
 
 use common::config::PpoConfig;
 use common::nn::batch::{BatchActs, BatchGrads, backward_batch, forward_batch};

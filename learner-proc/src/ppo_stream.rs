@@ -1,10 +1,10 @@
-//! The batch-PPO adaptation baselines (`ppo`, `ppo-no-warm-start`; spec §5.6) in the stream's shoes:
+//! The batch-PPO adaptation baselines (`ppo`, `ppo-no-warm-start`; docs/algorithms/ppo.md) in the stream's shoes:
 //! one world, every transition goes into a 2048-step rollout, and when it is full the learner runs its
 //! PPO epochs before answering (the stream simply waits for that update). Evaluation, snapshots and the
 //! pipeline are the same as for the stream learners.
 //!
 //! Deviation, on purpose: the paper's `batch_ppo_adapt_quad.py` calls `env.reset(seed=seed)` at the
-//! start of every rollout ("as coded", spec §5.6), which replays the same start states every 2048
+//! start of every rollout ("as coded", docs/algorithms/ppo.md), which replays the same start states every 2048
 //! steps; here the world keeps running its own seeded episode sequence.
 
 use std::collections::BTreeMap;

@@ -1,5 +1,5 @@
-//! Stream AC(λ): one actor-critic update per transition (spec §1.4), with ObGD, AdaptiveObGD (±CBP,
-//! ±LayerNorm) or the paper's Adam TD(0) variant (spec §3).
+//! Stream AC(λ): one actor-critic update per transition (docs/algorithms/stream-ac.md (S5)–(S8)), with ObGD,
+//! AdaptiveObGD (±CBP, ±LayerNorm) or the paper's Adam TD(0) variant (docs/algorithms/adam.md).
 //!
 //! [`StreamLearner::update`] reads top to bottom as the SEED `update_params` does: forward passes,
 //! δ, then the policy and the value step on the same δ. The two networks are independent once δ is
@@ -33,11 +33,11 @@ use crate::{LearnerError, NetUpdate, Transition, UpdateInfo};
 /// One network's optimizer.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Optimizer {
-    /// Spec §1.2.
+    /// docs/algorithms/obgd.md (O1)–(O5).
     ObGd(ObGd),
-    /// Spec §1.3.
+    /// docs/algorithms/obgd.md (O6)–(O10).
     AdaptiveObGd(AdaptiveObGd),
-    /// Spec §3.
+    /// docs/algorithms/adam.md.
     Adam(AdamTd0),
 }
 
@@ -91,9 +91,9 @@ pub struct StreamLearnerState {
     pub value_opt: Optimizer,
     /// Action sampling stream.
     pub rng: StreamRng,
-    /// Observation statistics (§2.3).
+    /// Observation statistics (docs/algorithms/stream-ac.md (S9), (S10)).
     pub obs_norm: Option<ObsNormalizer>,
-    /// Reward scaling statistics (§2.3).
+    /// Reward scaling statistics (docs/algorithms/stream-ac.md (S9), (S10)).
     pub reward_scale: Option<RewardScaler>,
     /// Updates done.
     pub steps: u64,
@@ -147,7 +147,7 @@ struct CriticOwed {
 }
 
 /// The weights a learner starts from: `cfg.pretrained` if set (a checkpoint without a critic gets a
-/// fresh one), else sparse init (spec §2.2) from `Role::Init` streams 0 (actor) and 1 (critic).
+/// fresh one), else sparse init (docs/algorithms/stream-ac.md (S4)) from `Role::Init` streams 0 (actor) and 1 (critic).
 pub fn initial_weights(cfg: &LearnerConfig, arch: &Arch, seed: u64) -> Result<(Vec<f32>, Vec<f32>), LearnerError> {
     Ok(match &cfg.pretrained {
         Some(path) => {
@@ -284,7 +284,7 @@ impl StreamLearner {
             partner.as_mut(),
             || {
                 let [slot] = actor.forward([input]);
-                actor.observe_cbp(slot); // CBP's forward hook sees sampling passes (spec §4.1)
+                actor.observe_cbp(slot); // CBP's forward hook sees sampling passes (docs/algorithms/cbp.md (C1))
                 let (mean, log_std) = actor.head(slot);
                 sample_gaussian(mean, log_std, rng, out);
             },
@@ -316,8 +316,8 @@ impl StreamLearner {
     /// The work of the coming update on `(obs, action)` that needs neither its reward nor its next
     /// observation, for the time the world steps on `action`: the critic's owed step, then the
     /// critic's forward pass of `obs` (V(s) of the coming update; it applies that step on the way),
-    /// and for ObGD the actor's trace `z ← γλ·z + ∇log π(action|obs)` (no δ in it, spec §1.2; the
-    /// log-std's term waits for sign(δ)). The coming [`Self::update`] must be on `(obs, action)`.
+    /// and for ObGD the actor's trace `z ← γλ·z + ∇log π(action|obs)` (no δ in it, docs/algorithms/obgd.md (O1)–(O5);
+    /// the log-std's term waits for sign(δ)). The coming [`Self::update`] must be on `(obs, action)`.
     /// The bits are those of an unprepared update. A no-op unless [`Self::can_prepare`].
     pub fn prepare(&mut self, obs: &[f32], action: &[f32]) {
         assert!(
@@ -342,8 +342,8 @@ impl StreamLearner {
         self.prepared = Some(Prepared { actor_version: self.actor.state.version, actor_norm });
     }
 
-    /// One Stream-AC update on transition `t` (spec §1.4; `t.action` is the policy's unclipped,
-    /// unmasked action). Exact in any call order: forward passes cached by [`Self::act`] are reused
+    /// One Stream-AC update on transition `t` (docs/algorithms/stream-ac.md (S5)–(S8); `t.action` is the policy's
+    /// unclipped, unmasked action). Exact in any call order: forward passes cached by [`Self::act`] are reused
     /// only for the same input under the same weights.
     pub fn update(&mut self, t: &Transition) -> UpdateInfo {
         self.update_inner(t, false)
@@ -368,7 +368,7 @@ impl StreamLearner {
         self.settle();
         let _ftz = FlushDenormals::new();
         let done = t.terminated || t.truncated;
-        // §2.3, off by default.
+        // docs/algorithms/stream-ac.md (S9), (S10), off by default.
         let reward = match &mut self.reward_scale {
             Some(r) => r.scale(t.reward, done),
             None => t.reward,
@@ -584,8 +584,8 @@ impl StreamLearner {
         self.steps
     }
 
-    /// With observation normalisation on (spec §2.3), its current statistics as `(mean, 1/√(var + ε))`
-    /// per observation dimension, so a frozen copy of the policy (eval-proc) sees what the learner sees.
+    /// With observation normalisation on (docs/algorithms/stream-ac.md (S9), (S10)), its current statistics as `(mean,
+    /// 1/√(var + ε))` per observation dimension, so a frozen copy of the policy (eval-proc) sees what the learner sees.
     pub fn obs_normalization(&self) -> Option<(Vec<f32>, Vec<f32>)> {
         self.obs_norm.as_ref().map(|n| {
             let mean = n.stats.mean.iter().map(|&m| m as f32).collect();
@@ -602,8 +602,8 @@ impl StreamLearner {
     }
 }
 
-/// The policy step (spec §1.4): trace `z_θ ← γλ z_θ + ∇log π(a|s) + c·sign(δ)·∇H` and ObGD /
-/// AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (spec §3). `traced` is set
+/// The policy step (docs/algorithms/stream-ac.md (S5)–(S8)): trace `z_θ ← γλ z_θ + ∇log π(a|s) + c·sign(δ)·∇H` and ObGD
+/// / AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (docs/algorithms/adam.md). `traced` is set
 /// when [`StreamLearner::prepare`] has traced all but the log-std (ObGD; its Σ|z| so far).
 #[allow(clippy::too_many_arguments)]
 fn policy_step(
@@ -640,7 +640,7 @@ fn policy_step(
             let c = o.begin_step(p.delta);
             let norm = actor.trace_step(slot, g_mean, Some(g_log_std), AdaptiveObGd::rule(c));
             let step = o.step_size(p.delta, norm);
-            // CBP between the gradient and the optimizer step (spec §4.1).
+            // CBP between the gradient and the optimizer step (docs/algorithms/cbp.md (C5)).
             let replacements = actor.cbp_replace(replaced);
             actor.defer(o.pending(&c, step, p.done));
             NetUpdate { step_size: step, norm, replacements }
@@ -664,8 +664,9 @@ fn policy_step(
     }
 }
 
-/// The value step: trace `z_V ← γλ z_V + ∇V(s)` (semi-gradient, spec §1.4) and ObGD / AdaptiveObGD
-/// on it, or Adam on `½δ²` (spec §3; as coded through `V(s')` too unless `residual` is off).
+/// The value step: trace `z_V ← γλ z_V + ∇V(s)` (semi-gradient, docs/algorithms/stream-ac.md (S5)–(S8)) and ObGD /
+/// AdaptiveObGD on it, or Adam on `½δ²` (docs/algorithms/adam.md; as coded through `V(s')` too unless `residual` is
+/// off).
 #[allow(clippy::too_many_arguments)]
 fn value_step(
     critic: &mut Network,

@@ -2,8 +2,8 @@
 <!--
   ANYmal C as ManiSkill3's AnymalC-Reach-v1 simulates it, reduced to its 13 moving rigid bodies.
 
-  Written for streamrl from shared/specs/tasks.md (sections 2 and 5.1, Appendix A), which computes these
-  numbers from haosulab/ManiSkill-ANYmalC@v0.1.1 urdf/anymal.urdf (BSD-3-Clause, Copyright 2020 ANYbotics AG):
+  Written for streamrl (docs/tasks/quadruped-reach.md, "Robot model") from the URDF ManiSkill loads,
+  haosulab/ManiSkill-ANYmalC@v0.1.1 urdf/anymal.urdf (BSD-3-Clause, Copyright 2020 ANYbotics AG):
   * every group of links joined by fixed joints is merged into one composite link (base + shells, battery,
     faces, cameras, lidar and the 4 HAA drives; HIP + hip_fixed + HFE drive; THIGH + thigh_fixed + KFE drive;
     SHANK + shank_fixed + FOOT). Masses, COMs and inertias (about the COM) are those of the composites.
@@ -13,7 +13,7 @@
   * colliders are ManiSkill's primitives only: base cylinder, knee cylinders (on the thigh composite, the
     KFE drive housing), shank cylinders and foot spheres (r = 0.03). Collider names give their role.
   Gravity acts only on the original base link (6.222 kg at (-0.018, -0.002, 0.024)); a URDF cannot say
-  that, so the simulator applies it (tasks.md section 7 pitfall 1).
+  that, so the simulator applies it (docs/tasks/common.md, "Pitfalls" 1).
 -->
 <robot name="anymal_c">
   <link name="base">

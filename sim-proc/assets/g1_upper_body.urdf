@@ -3,27 +3,27 @@
   Unitree G1 upper body as ManiSkill3's UnitreeG1TransportBox-v1 simulates it: a welded pelvis, the torso,
   two 5-joint arms and two 7-joint three-finger hands (25 revolute joints), 26 rigid bodies.
 
-  Written for streamrl from shared/specs/tasks.md (sections 4.2, 4.8, 5.3 and Appendix B), which reads
+  Written for streamrl (docs/tasks/transport-box.md, "Robot model") from ManiSkill's
   mani_skill/assets/robots/g1_humanoid/g1_simplified_upper_body.urdf (from unitreerobotics/unitree_ros
   g1_description, BSD-3-Clause, Copyright 2016-2022 HangZhou YuShu TECHNOLOGY CO., LTD):
-  * kinematics: every joint origin, rpy, axis and limit exactly as the spec's table (section 5.3); effort and
+  * kinematics: every joint origin, rpy, axis and limit exactly as in ManiSkill's URDF; effort and
     velocity are the URDF's, unused (ManiSkill drives all 25 joints with K = 1e3, D = 1e2, force limit 100).
-  * inertials: as the spec's per-link table, with the fixed groups merged by the parallel-axis theorem:
+  * inertials: as ManiSkill's per-link values, with the fixed groups merged by the parallel-axis theorem:
     torso_link + head_link + logo_link = 7.52036 kg and left/right elbow_roll_link + palm_link (+0.12 x) =
-    0.50826 kg; both reproduce Appendix B's composites. The palm's children (zero, three, five) hang on the
+    0.50826 kg; both reproduce the composites of ManiSkill's links. The palm's children (zero, three, five) hang on the
     merged elbow_roll body at their palm origins + 0.12 x. The tcp links are frames computed in code (palm +
     (0.07, -/+0.035, 0)). The pelvis keeps its own inertial; the legs (all joints fixed, no colliders) and
     the collider-free imu are omitted, as nothing of them moves or touches anything.
   * colliders (ManiSkill: one convex hull per mesh, plus the URDF's primitives) are primitives sized from the
-    hull AABBs of section 5.3: torso = its AABB split at z = 0.21 into a full-width chest (y +-0.128) and a
+    hull AABBs of ManiSkill's collision meshes: torso = its AABB split at z = 0.21 into a full-width chest (y +-0.128) and a
     waist narrowed to y +-0.11 (the AABB's +-0.128 is the chest's shoulder-motor width; at full width the
     waist box would touch the shoulder_yaw hulls, y >= 0.125, whenever the arms hang down); head = its AABB;
     shoulder_roll = the URDF's cylinder (r 0.03, L 0.03); shoulder_yaw = capsule along z (r 0.033 = half the
     AABB's x/y width); elbow_pitch = capsule along x (r 0.033); elbow_roll = capsule along x (r 0.03);
     palm, two, three/five, four/six = boxes = their AABBs; one = the URDF's box 0.02 x 0.03 x 0.02.
     The right side mirrors the left in y (as the meshes do). Collision names give each collider's role.
-  Gravity is off on every link (balance_passive_force, section 4.2) and the self-collision groups of section
-  4.2 are applied by the simulator; fingers and palms carry friction 2.0 (section 4.8).
+  Gravity is off on every link (balance_passive_force) and ManiSkill's self-collision groups are applied by the
+  simulator; fingers and palms carry friction 2.0 (docs/tasks/transport-box.md).
 -->
 <robot name="g1_upper_body">
   <!-- Welded to the world (fix_root_link); the legs, fixed to it and collider-free, are omitted. -->

@@ -2,21 +2,21 @@
 <!--
   Franka Emika Panda as ManiSkill3's PushCube-v1 simulates it, reduced to its 10 rigid bodies.
 
-  Written for streamrl from shared/specs/tasks.md (sections 3.2, 3.8, 5.2 and Appendix C), which reads
+  Written for streamrl (docs/tasks/push-cube.md, "Robot model") from ManiSkill's
   mani_skill/assets/robots/panda/panda_v2.urdf (ManiSkill, Apache-2.0; the kinematics and inertials are the
   standard Franka values of frankaemika/franka_ros franka_description, Apache-2.0):
-  * kinematics: joint origins, rpy, axes and limits exactly as the spec's table (section 5.2); effort and
+  * kinematics: joint origins, rpy, axes and limits exactly as in ManiSkill's URDF; effort and
     velocity are the URDF's, unused (ManiSkill drives every joint with K = 1e3, D = 1e2, force limit 100).
-  * inertials: links 0-6 and the fingers as the spec's per-link table. The fixed chain panda_link7 ->
+  * inertials: links 0-6 and the fingers as in ManiSkill's URDF. The fixed chain panda_link7 ->
     panda_link8 (+0.107 z) -> panda_hand (rpy 0 0 -pi/4) -> panda_hand_tcp (+0.1034 z) is merged into one
     body "panda_link7": link7 (0.735522 kg) + hand (0.73 kg) = 1.465522 kg, COM and inertia (about the COM,
-    link7 axes) by the parallel-axis theorem; this reproduces Appendix C's composite (COM (0.00176, -0.00139,
+    link7 axes) by the parallel-axis theorem; this reproduces the composite of ManiSkill's links (COM (0.00176, -0.00139,
     -0.09916) and diag (0.016396, 0.013973, 0.006675) in world axes at q = 0, where link7 = Rx(pi) of the
     world). panda_hand_tcp is a frame of that body: T(0 0 0.107) Rz(-pi/4) T(0 0 0.1034), computed in code.
   * fingers: prismatic, on the merged body at T(0 0 0.107) Rz(-pi/4) T(0 0 0.0584) (the hand frame shifted
     +0.0584 z), axes +y / -y of the hand, limits [0, 0.04]; their 4 collision boxes each are the URDF's own.
   * colliders of links 0-7 and the hand (ManiSkill: one convex hull per collision mesh) are primitives
-    sized from the hull AABBs of section 5.2 (radius = half the hull's thickness across the primitive's
+    sized from the hull AABBs of ManiSkill's collision meshes (radius = half the hull's thickness across the primitive's
     axis, 0.044-0.055 m, where Franka's own capsule approximation uses 0.04-0.06 m):
       link0 box = its AABB; link1 capsule along z (z -0.192..0.055) + capsule along y (y -0.129..0.055) for
       the joint-2 housing; link2 capsule along z (joint-2 housing, z -0.055..0.1295) + capsule along -y to
@@ -28,8 +28,8 @@
       + a sphere r 0.03 for the connector bump Franka places at 45 deg; the hand is a box = its AABB.
     Franka's capsules for link1 (down to z -0.393, i.e. through the table top) and the hand's second capsule
     (which covers the fingers) are not used: they would touch the table or the cube where the hull does not.
-  Gravity is off on every robot link (ManiSkill balance_passive_force, section 3.2); the simulator sets it.
-  Collision names give each collider's role; finger colliders carry friction 2.0 (section 3.8).
+  Gravity is off on every robot link (ManiSkill balance_passive_force); the simulator sets it.
+  Collision names give each collider's role; finger colliders carry friction 2.0 (docs/tasks/push-cube.md).
 -->
 <robot name="panda">
   <link name="panda_link0">

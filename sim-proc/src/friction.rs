@@ -1,9 +1,9 @@
 //! Friction as PhysX combines it, without ever handing the solver a negative coefficient.
 //!
 //! ManiSkill never sets a combine rule, so PhysX averages the two materials' coefficients (spec
-//! `tasks.md` §1). rapier's default rule ([`CoefficientCombineRule::Average`]) is the same average, so
+//! docs/tasks/common.md). rapier's default rule ([`CoefficientCombineRule::Average`]) is the same average, so
 //! for non-negative materials rapier is left to do it. The paper's slippery floor sets the ground
-//! material to −1.8 (spec `stream-ac.md` §5.3): the foot–ground pair then averages to
+//! material to −1.8 (docs/tasks/scenarios.md): the foot–ground pair then averages to
 //! (2.0 − 1.8)/2 = 0.1, but the base–ground pair would average to −0.75, which rapier's solver must
 //! not see. A collider whose material coefficient is negative is therefore given friction 0 in
 //! rapier and marked for [`PhysicsHooks::modify_solver_contacts`], where [`FrictionCombine`] writes

@@ -47,7 +47,7 @@ impl Effects {
     }
 
     /// Write the action that reaches the robot: the intended action clipped to [−1, 1] (the paper's
-    /// runner clips before `env.step`, spec `stream-ac.md` §2), times the per-index gain.
+    /// runner clips before `env.step`, docs/algorithms/stream-ac.md (S2)), times the per-index gain.
     pub fn apply_to_action(&self, intended: &[f32], out: &mut [f32]) {
         for ((o, &a), &g) in out.iter_mut().zip(intended).zip(&self.action_gain) {
             *o = clip_action(a) * g;

@@ -1,7 +1,7 @@
 //! The training world's side of the lockstep stream: turns each [`Action`] into the next [`Step`].
 //!
 //! Shared by the sim-proc binary (over iceoryx2) and the in-process runner (direct calls), so both
-//! produce the same sequence of steps for the same config and seed. Protocol (ARCHITECTURE.md):
+//! produce the same sequence of steps for the same config and seed. Protocol (docs/protocol.md):
 //! `Step{seq=0, FIRST}` carries the first observation; each `Action{seq=n}` answers `Step{seq=n}`; an
 //! acknowledgement (`act_len = 0`) after a terminated/truncated step asks for a reset, answered by a
 //! `FIRST` step; the `STOP` flag ends the stream.

@@ -1,5 +1,5 @@
 //! A rapier world as ManiSkill's scenes are set up: z-up, a ground plane at z = 0, 100 Hz physics
-//! (spec `tasks.md` §1), no sleeping, per-link gravity, PhysX-style friction.
+//! (docs/tasks/common.md), no sleeping, per-link gravity, PhysX-style friction.
 //!
 //! All evolving state lives in [`PhysicsState`], a plain `Clone` struct of rapier's sets, so a world can
 //! be snapshotted and restored bit-exactly (resets restore the state taken after the scene was built;
@@ -13,8 +13,9 @@ use crate::friction::FrictionCombine;
 pub const GRAVITY: Vector = Vector::new(0.0, 0.0, -9.81);
 
 /// Collision group of robot colliders. By default robots collide with the environment only, as ManiSkill
-/// loads ANYmal (`tasks.md` §2.2); [`crate::robot::Robot::enable_self_collisions`] gives the arms'
-/// links bits of their own above [`SCENE_GROUP`] for their self-collision filters (§3.2, §4.2).
+/// loads ANYmal (docs/tasks/quadruped-reach.md); [`crate::robot::Robot::enable_self_collisions`] gives the arms'
+/// links bits of their own above [`SCENE_GROUP`] for their self-collision filters (docs/tasks/push-cube.md;
+/// docs/tasks/transport-box.md).
 pub const ROBOT_GROUP: Group = Group::GROUP_1;
 /// Collision group of the ground and other scene objects.
 pub const SCENE_GROUP: Group = Group::GROUP_2;
@@ -73,7 +74,7 @@ impl PhysicsState {
 }
 
 /// A collider of the scene (ground, tables, objects): in [`SCENE_GROUP`], colliding with everything,
-/// restitution 0 (ManiSkill's default material, `tasks.md` §1).
+/// restitution 0 (ManiSkill's default material, docs/tasks/common.md).
 fn scene_collider(builder: ColliderBuilder) -> ColliderBuilder {
     builder.collision_groups(InteractionGroups::new(SCENE_GROUP, Group::ALL, InteractionTestMode::And)).restitution(0.0)
 }
@@ -81,7 +82,7 @@ fn scene_collider(builder: ColliderBuilder) -> ColliderBuilder {
 /// The weight of a mass that sits at a body-fixed point, applied as a force every physics step.
 ///
 /// ManiSkill's ANYmal has gravity on its `base` link only (6.222 kg at that link's COM), while our
-/// composite base body weighs 26.37 kg with another COM (`tasks.md` §7 pitfall 1), so robot bodies get
+/// composite base body weighs 26.37 kg with another COM (docs/tasks/common.md, "Pitfalls" 1), so robot bodies get
 /// gravity scale 0 and their weight is applied where ManiSkill applies it. Payloads use the same path.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PointWeight {
@@ -99,7 +100,7 @@ pub struct WorldSettings {
     /// Physics step, s (ManiSkill: 1/100).
     pub dt: f32,
     /// rapier solver iterations (substeps of its TGS-soft solver) per physics step. PhysX runs the
-    /// quadruped with 4 position iterations (`tasks.md` §2.1).
+    /// quadruped with 4 position iterations (docs/tasks/quadruped-reach.md).
     pub solver_iterations: usize,
     /// PGS passes inside each solver iteration (rapier default 1).
     pub internal_pgs_iterations: usize,
@@ -191,7 +192,7 @@ impl World {
     }
 
     /// Move the ground plane to height `z` (ManiSkill's `build_ground(altitude=…)`; PushCube's floor is
-    /// at −0.9196 below the table top, `tasks.md` §3.5). Call before taking the snapshot resets restore.
+    /// at −0.9196 below the table top, docs/tasks/push-cube.md). Call before taking the snapshot resets restore.
     pub fn set_ground_altitude(&mut self, z: f32) {
         // rapier moves the plane with its (fixed) body at the next step.
         self.state.bodies[self.ground_body].set_position(Pose::from_translation(Vector::new(0.0, 0.0, z)), false);
@@ -211,7 +212,7 @@ impl World {
     }
 
     /// Add a dynamic box (a cube or carton) with half extents `half`, mass from `density` (kg/m³; PhysX
-    /// actors default to 1000, `tasks.md` §1), at `pose`, with normal gravity, never sleeping, in the
+    /// actors default to 1000, docs/tasks/common.md), at `pose`, with normal gravity, never sleeping, in the
     /// scene group, restitution 0 and a PhysX-style material `friction`. Returns its body and collider.
     pub fn add_dynamic_box(
         &mut self,

@@ -1,7 +1,7 @@
 //! The manipulation tasks' scenarios change exactly what they should from their start step on, in a
 //! training world (driven step by step) and in an evaluation world (set to `world_step_for_eval(k)`):
-//! `goal-shift` on push-cube (goal offset (0, −0.15) from the next reset, `stream-ac.md` §5.4) and
-//! `impaired-joints` on transport-box (action scales and stuck joints, §5.5).
+//! `goal-shift` on push-cube (goal offset (0, −0.15) from the next reset, docs/tasks/scenarios.md) and
+//! `impaired-joints` on transport-box (action scales and stuck joints, docs/tasks/scenarios.md).
 
 use common::config::{Perturbation, ScenarioConfig, TaskConfig, TaskName};
 use common::rng::{Role, rng_for};

@@ -1,5 +1,5 @@
-//! `push-cube` on real rapier physics: the Panda's kinematics and masses against the spec, observation
-//! and action layout, reset distributions, reward and success by hand, resting heights, a scripted
+//! `push-cube` on real rapier physics: the Panda's kinematics and masses against ManiSkill's (docs/tasks/push-cube.md),
+//! observation and action layout, reset distributions, reward and success by hand, resting heights, a scripted
 //! push that succeeds, determinism and blow-up handling.
 
 mod support;
@@ -34,7 +34,7 @@ fn close(a: &[f32], b: &[f32], tol: f32) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
 }
 
-/// Observation layout (`tasks.md` §3.4) at the noise-free keyframe: qpos, zero qvel, the TCP where
+/// Observation layout (docs/tasks/push-cube.md) at the noise-free keyframe: qpos, zero qvel, the TCP where
 /// ManiSkill verified it ((0, 0, 0.1698), pointing down, q = [0, 1, 0, 0]), goal = cube + (0.2, 0) at
 /// z = 0.001, cube pose. Fails if a joint frame, the TCP offset, the base pose or the order is wrong.
 #[test]
@@ -143,7 +143,7 @@ fn reset_distributions() {
     assert_ne!(first, env.reset(&mut rng_for(7, Role::Sim, 0)).to_vec());
 }
 
-/// Action semantics (`tasks.md` §3.2): arm targets = current q + 0.1·clip(a), both finger targets =
+/// Action semantics (docs/tasks/push-cube.md): arm targets = current q + 0.1·clip(a), both finger targets =
 /// 0.015 + 0.025·clip(a₇) (absolute, mimic). A zero gripper action half-closes the fingers to 0.015
 /// (as ManiSkill verified); −1 closes them onto the 0 limit.
 #[test]
@@ -177,8 +177,8 @@ fn actions_set_delta_arm_and_absolute_gripper_targets() {
     assert!(q[7].abs() < 2e-3 && q[8].abs() < 2e-3, "closed fingers at {:?} (limit 0)", &q[7..9]);
 }
 
-/// The reward formula term by term against hand-computed values (`tasks.md` §3.7), and the success
-/// rule's boundaries (§3.6).
+/// The reward formula term by term against hand-computed values (docs/tasks/push-cube.md), and the success
+/// rule's boundaries (docs/tasks/push-cube.md).
 #[test]
 fn reward_and_success_by_hand() {
     let far = RewardTerms { push_distance: 0.1, goal_distance: 0.2, z_deviation: 0.0, success: false };
@@ -223,7 +223,7 @@ fn reward_follows_the_observation() {
     assert!(rewards.windows(2).all(|w| w[1].0 < w[0].0 && w[1].1 > w[0].1), "closer pays more: {rewards:?}");
 }
 
-/// Resting heights (spec §7 pitfall 5): anywhere on the table the cube settles at z ∈ (0.0199, 0.0200)
+/// Resting heights (docs/tasks/common.md, "Pitfalls" 5): anywhere on the table the cube settles at z ∈ (0.0199, 0.0200)
 /// without jitter, well under the 0.025 bound; a cube whose centre is in the goal region succeeds (and
 /// terminates) at the first step, one dropped from 0.1 m does not while it is in the air.
 #[test]
@@ -345,7 +345,7 @@ fn scripted_push_reaches_success() {
     assert!(max_z < 0.0205, "the pushed cube left the table top: z {max_z}");
 }
 
-/// Self-collisions (`tasks.md` §3.2): the SRDF's disabled pairs never interact, the other link pairs
+/// Self-collisions (docs/tasks/push-cube.md): the SRDF's disabled pairs never interact, the other link pairs
 /// do (e.g. the hand with the base, a finger with link 5), every link collides with the scene, and at the
 /// keyframe nothing of the robot touches anything.
 #[test]

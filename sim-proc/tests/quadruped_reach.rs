@@ -61,7 +61,7 @@ fn hold_policy_keeps_standing_multibody() {
 }
 
 /// Zero actions mean "hold wherever you are now", so the robot sags: ManiSkill's base sinks to
-/// z ≈ 0.432 in 60 steps with the knees at their ±1.30 limits (`tasks.md` §2.5).
+/// z ≈ 0.432 in 60 steps with the knees at their ±1.30 limits (docs/tasks/quadruped-reach.md).
 #[test]
 fn zero_actions_sag_to_the_knee_limits() {
     let mut env = env();
@@ -80,7 +80,7 @@ fn zero_actions_sag_to_the_knee_limits() {
     println!("zero actions, 60 steps: base z {z:.4}, knees {:?}", &q[8..12]);
 }
 
-/// Only the base link's 6.222 kg feel gravity (`tasks.md` §7 pitfall 1), so standing still the four
+/// Only the base link's 6.222 kg feel gravity (docs/tasks/common.md, "Pitfalls" 1), so standing still the four
 /// feet carry 61 N, not the robot's 52 kg × g.
 #[test]
 fn feet_carry_only_the_base_link_weight() {
@@ -138,7 +138,7 @@ fn base_near_goal_succeeds() {
     assert_eq!(env.obs()[30], 0.0);
 }
 
-/// Observation layout (`tasks.md` §2.4) and the goal distribution (§2.5).
+/// Observation layout (docs/tasks/quadruped-reach.md) and the goal distribution (docs/tasks/quadruped-reach.md).
 #[test]
 fn observation_layout_and_goal_distribution() {
     let mut env = env();
@@ -170,7 +170,7 @@ fn observation_layout_and_goal_distribution() {
     assert!(env.obs()[12 + 4] > 0.1, "LF_HFE velocity after a +1 action: {}", env.obs()[16]);
 }
 
-/// The formula term by term against hand-computed values (`tasks.md` §2.7).
+/// The formula term by term against hand-computed values (docs/tasks/quadruped-reach.md).
 #[test]
 fn reward_terms_by_hand() {
     let t = RewardTerms {

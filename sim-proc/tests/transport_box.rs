@@ -1,6 +1,7 @@
-//! `transport-box` on real rapier physics: the G1's kinematics and masses against the spec, observation
-//! and action layout, reset distributions, the staged reward and success by hand, resting heights, a
-//! scripted grasp–turn–place that succeeds, self-collision groups, determinism and blow-up handling.
+//! `transport-box` on real rapier physics: the G1's kinematics and masses against ManiSkill's
+//! (docs/tasks/transport-box.md), observation and action layout, reset distributions, the staged reward and success by
+//! hand, resting heights, a scripted grasp–turn–place that succeeds, self-collision groups, determinism and blow-up
+//! handling.
 
 mod support;
 
@@ -36,7 +37,7 @@ fn box_at(x: f32, y: f32, yaw: f32) -> ResetOptions {
     }
 }
 
-/// Observation layout (`tasks.md` §4.4) at reset: qpos = the reset pose, zero qvel, the TCPs where
+/// Observation layout (docs/tasks/transport-box.md) at reset: qpos = the reset pose, zero qvel, the TCPs where
 /// ManiSkill verified them ((0.184, ∓0.3245, 0.9436), q = (0.811, ∓0.585, 0, 0); right first), the box
 /// pose, and box − TCP for right then left. Fails if a joint frame, a TCP offset or the order is wrong.
 #[test]
@@ -65,7 +66,8 @@ fn observation_layout_at_reset() {
     assert_eq!(env.base_position(), [-0.1, 0.0, 0.755]);
 }
 
-/// Masses against the spec (§5.3, Appendix B): the merged torso (+ head, logo) 7.52036 kg, each arm link,
+/// Masses against ManiSkill's URDF (docs/tasks/transport-box.md, "Robot model"): the merged torso (+ head, logo)
+/// 7.52036 kg, each arm link,
 /// the merged elbow-roll + palm 0.50826 kg, the fingers, 14.35 kg moving in all; their centres of mass
 /// at q = 0; the box 4.1472 kg. Fails on a wrong inertial or origin.
 #[test]
@@ -133,7 +135,7 @@ fn reset_distributions() {
     }
 }
 
-/// Action semantics (`tasks.md` §4.2): targets = current q + 0.2·clip(a) for the torso and arms
+/// Action semantics (docs/tasks/transport-box.md): targets = current q + 0.2·clip(a) for the torso and arms
 /// (0–10), + 0.5·clip(a) for the hand joints (11–24); zero actions hold the weightless robot still.
 #[test]
 fn actions_set_delta_targets_with_two_scales() {
@@ -156,8 +158,8 @@ fn actions_set_delta_targets_with_two_scales() {
     assert!(close(&q, &REST_QPOS, 2e-3), "no gravity on the robot: zero actions hold it, q {q:?}");
 }
 
-/// The staged reward term by term against hand-computed values (`tasks.md` §4.7), and the success,
-/// grasp-force and destination rules (§4.6).
+/// The staged reward term by term against hand-computed values (docs/tasks/transport-box.md), and the success,
+/// grasp-force and destination rules (docs/tasks/transport-box.md).
 #[test]
 fn staged_reward_and_success_by_hand() {
     let base = RewardTerms {
@@ -205,7 +207,7 @@ fn staged_reward_and_success_by_hand() {
     assert!((f - (2.0 + 3.0 + 3.0)).abs() < 1e-6, "{f}");
 }
 
-/// Resting heights (spec §7 pitfall 5): on either table, at yaws up to π/2, the box settles at
+/// Resting heights (docs/tasks/common.md, "Pitfalls" 5): on either table, at yaws up to π/2, the box settles at
 /// z ∈ (0.75050, 0.75056), inside ManiSkill's (0.750, 0.751) window with ≥ 0.4 mm to spare, without
 /// jitter, and the table carries its weight; on the destination table, untouched, that is a success
 /// (which terminates), on the start table it is not.
@@ -245,10 +247,10 @@ fn box_rests_inside_the_success_window() {
     }
 }
 
-/// Self-collision groups (`tasks.md` §4.2): within a hand group (one, three–six, palm + elbow roll) and
+/// Self-collision groups (docs/tasks/transport-box.md): within a hand group (one, three–six, palm + elbow roll) and
 /// the torso group (torso, both shoulder rolls) nothing collides; the `two` links still hit the palm
 /// and the other fingers; the two hands collide with each other, everything collides with the box;
-/// hand–box friction is 1.15, arm–box 0.3 (§4.8).
+/// hand–box friction is 1.15, arm–box 0.3 (docs/tasks/transport-box.md).
 #[test]
 fn self_collision_groups_follow_maniskill() {
     let mut env = env_with(None);

@@ -1,5 +1,5 @@
 //! learner-proc: consumes every transition for an immediate Stream-AC update and answers with the next
-//! action; publishes actor snapshots for eval-proc on schedule (ARCHITECTURE.md). A thin loop over
+//! action; publishes actor snapshots for eval-proc on schedule (docs/architecture.md). A thin loop over
 //! [`learner_proc::stream::LearnerStream`].
 
 use std::process::ExitCode;

@@ -1,5 +1,5 @@
 //! sim-proc: the training world. Publishes every transition as a `Step` into shared memory and applies
-//! the learner's `Action` (ARCHITECTURE.md). A thin loop over [`sim_proc::stream::TrainingWorld`].
+//! the learner's `Action` (docs/protocol.md). A thin loop over [`sim_proc::stream::TrainingWorld`].
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};

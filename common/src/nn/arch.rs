@@ -1,6 +1,6 @@
 //! The network architecture shared by learner, eval and checkpoints, and the flat parameter layout.
 //!
-//! Spec `stream-ac.md` §2.4: actor mean and critic are each
+//! docs/algorithms/stream-ac.md (S1)–(S3): actor mean and critic are each
 //! `fc1 Linear(obs,H) → [ln1] → tanh → fc2 Linear(H,H) → [ln2] → tanh → fc3 Linear(H,H) → [ln3] → tanh → head`,
 //! with head `fc4 Linear(H,act)` (actor) or `value Linear(H,1)` (critic); the actor also owns a
 //! state-independent `actor_logstd` of length `act`.
@@ -75,7 +75,7 @@ impl TensorSpec {
     }
 }
 
-/// Network sizes; everything else about the architecture is fixed by the spec.
+/// Network sizes; everything else about the architecture is fixed (docs/algorithms/stream-ac.md (S1)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Arch {
     /// Observation length.
@@ -90,7 +90,7 @@ pub struct Arch {
     pub layer_norm: bool,
 }
 
-/// LayerNorm epsilon, PyTorch's default (spec §2.4).
+/// LayerNorm epsilon, PyTorch's default (docs/algorithms/layernorm.md).
 pub const LN_EPS: f32 = 1e-5;
 
 impl Arch {

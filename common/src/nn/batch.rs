@@ -1,5 +1,5 @@
-//! Minibatch forward and backward passes of the flat-parameter MLP (spec §2.4), for batch PPO
-//! (spec §5.1 phase 1, §5.6). Same layout, LayerNorm and tanh as the single-sample kernels
+//! Minibatch forward and backward passes of the flat-parameter MLP (docs/algorithms/stream-ac.md (S1)–(S3)), for batch
+//! PPO (docs/algorithms/ppo.md). Same layout, LayerNorm and tanh as the single-sample kernels
 //! ([`super::mlp`]), so a network trained here runs unchanged in the stream.
 //!
 //! Rows are samples: the input is `B × in` row-major, every layer's output `B × out` row-major.

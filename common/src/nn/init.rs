@@ -1,5 +1,5 @@
-//! Fresh network initialisation (spec §2.2, §2.4): sparse init of every linear weight, zero biases,
-//! LayerNorm gain 1 / shift 0, `actor_logstd` constant.
+//! Fresh network initialisation (docs/algorithms/stream-ac.md (S4), (S1)–(S3)): sparse init of every linear weight,
+//! zero biases, LayerNorm gain 1 / shift 0, `actor_logstd` constant.
 
 use rand::RngExt;
 

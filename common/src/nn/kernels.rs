@@ -10,8 +10,8 @@ use super::simd::{Isa, Simd};
 use crate::multiversion;
 
 /// Work done on each weight vector just before the forward pass reads it: the learner folds its
-/// pending optimizer step in here, so the weights are read and written once for both (spec §1.2,
-/// applied lazily). Element-wise: the result for an element never depends on its neighbours.
+/// pending optimizer step in here, so the weights are read and written once for both (docs/algorithms/obgd.md,
+/// "How the code computes it"). Element-wise: the result for an element never depends on its neighbours.
 pub trait RowApply {
     /// Whether rows are modified at all ([`NoApply`] is not, and its forward pass stores nothing).
     const ACTIVE: bool;
@@ -247,7 +247,8 @@ multiversion!(
 );
 
 /// LayerNorm forward in place (PyTorch `nn.LayerNorm(H)`: biased variance, eps inside the sqrt,
-/// affine; spec §2.4): `n = (a − mean)/sqrt(var + eps)` goes to `normed`, `y = n·γ + β` replaces `a`.
+/// affine; docs/algorithms/layernorm.md (L1), (L2)): `n = (a − mean)/sqrt(var + eps)` goes to `normed`,
+/// `y = n·γ + β` replaces `a`.
 /// Returns `1/sqrt(var + eps)`. Moments are accumulated in f64.
 pub fn layer_norm_forward(a: &mut [f32], gamma: &[f32], beta: &[f32], normed: &mut [f32], eps: f32) -> f32 {
     let h = a.len() as f64;
@@ -262,7 +263,7 @@ pub fn layer_norm_forward(a: &mut [f32], gamma: &[f32], beta: &[f32], normed: &m
     rstd as f32
 }
 
-/// LayerNorm backward to its input: with `gn = gy·γ`,
+/// LayerNorm backward to its input (docs/algorithms/layernorm.md (L3), (L4)): with `gn = gy·γ`,
 /// `ga = rstd·(gn − mean(gn) − n·mean(gn·n))`. (The affine gradients are `gy·n` and `gy`.)
 pub fn layer_norm_backward(gy: &[f32], normed: &[f32], gamma: &[f32], rstd: f32, ga: &mut [f32]) {
     let h = gy.len() as f64;

@@ -1,5 +1,5 @@
-//! The flat-parameter MLP of spec §2.4: per-layer views into one `[f32]`, activations of one
-//! sample, the forward pass, and a plain (unfused) faer backward pass that the learner's fused
+//! The flat-parameter MLP of docs/algorithms/stream-ac.md (S1)–(S3): per-layer views into one `[f32]`, activations of
+//! one sample, the forward pass, and a plain (unfused) faer backward pass that the learner's fused
 //! kernels are checked against.
 //!
 //! Layer `l < hidden_layers`: `a = W_l x + b_l → [LayerNorm] → h_l = tanh(·)`; the head is linear.

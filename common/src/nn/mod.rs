@@ -5,7 +5,7 @@
 //! * [`mlp`]: per-layer views, activations, forward pass, reference backward pass.
 //! * [`kernels`]: the vectorised single-sample kernels, one compiled version per [`Isa`].
 //! * [`policy`]: Gaussian head, [`PolicyEval`] for frozen weights, [`sample_gaussian`].
-//! * [`init`]: sparse init (spec §2.2).
+//! * [`init`]: sparse init (docs/algorithms/stream-ac.md (S4)).
 //! * [`checkpoint`]: safetensors load/save.
 
 pub mod arch;

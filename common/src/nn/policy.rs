@@ -1,5 +1,5 @@
-//! The Gaussian policy head (spec §2.4): `π(·|s) = N(μ(s), diag(exp(actor_logstd))²)` with a
-//! state-independent, trained log-std; log-probability and entropy summed over action dimensions.
+//! The Gaussian policy head (docs/algorithms/stream-ac.md (S1)–(S3)): `π(·|s) = N(μ(s), diag(exp(actor_logstd))²)` with
+//! a state-independent, trained log-std; log-probability and entropy summed over action dimensions.
 
 use super::arch::{Arch, Net};
 use super::mlp::{Activations, Layout, forward};
@@ -11,7 +11,8 @@ const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
 /// Sample `out = mean + exp(log_std)·ε`, `ε ~ N(0, 1)` drawn in index order ([`standard_normal`]).
 /// Learner and evaluator both sample through this function, so the same stream gives the same
-/// actions. The action is not clipped (the simulator clips its copy, spec §1.4).
+/// actions. The action is not clipped (the simulator clips its copy,
+/// docs/algorithms/stream-ac.md (S2)).
 pub fn sample_gaussian(mean: &[f32], log_std: &[f32], rng: &mut StreamRng, out: &mut [f32]) {
     assert!(mean.len() == log_std.len() && out.len() == mean.len(), "sample_gaussian: lengths");
     for i in 0..mean.len() {

@@ -215,7 +215,8 @@ pub trait Simd: Copy + 'static {
     fn min(a: Self::V, b: Self::V) -> Self::V;
     /// `1/√a` for positive normal lanes: AVX-512 `vrsqrt14ps` + one Newton step (≤ 2 ulp), AVX2
     /// `vrsqrtps` + one Newton step (≈ 2–3 ulp), portable `1/sqrt` (exact). Used where an exact square
-    /// root and division per parameter would make the divider the bottleneck (spec §1.3, §3).
+    /// root and division per parameter would make the divider the bottleneck (docs/algorithms/obgd.md (O6)–(O10);
+    /// docs/algorithms/adam.md).
     fn rsqrt(a: Self::V) -> Self::V;
     /// `1/a` for positive normal lanes (hardware estimate + one Newton step on AVX, exact portable).
     fn recip(a: Self::V) -> Self::V;
@@ -528,7 +529,7 @@ mod x86 {
 /// While alive, the current thread treats denormal inputs as zero and flushes denormal results to
 /// zero (x86 MXCSR DAZ|FTZ); the previous mode is restored on drop. Eligibility traces decay
 /// geometrically (`z ← γλ z`) through the denormal range, where every operation costs ~100 cycles
-/// (crates.md §2.5), and a trace that is flushed to zero instead changes no result that matters.
+/// (docs/architecture.md, "Kernels"), and a trace that is flushed to zero instead changes no result that matters.
 /// A no-op on other architectures.
 pub struct FlushDenormals {
     #[cfg(target_arch = "x86_64")]

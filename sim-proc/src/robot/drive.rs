@@ -1,10 +1,10 @@
-//! PD position drives, as PhysX articulation drives in `force` mode (`tasks.md` §1):
+//! PD position drives, as PhysX articulation drives in `force` mode (docs/tasks/common.md):
 //! τ = K·(q_target − q) − D·q̇, clamped to ±force_limit (a force along the axis for prismatic joints).
 //!
 //! rapier's joint motor solves the same spring–damper implicitly inside its constraint solver. Its
 //! default [`MotorModel::AccelerationBased`] scales the gains by each joint's effective mass, which
-//! makes K = 80 collapse a quadruped (crates.md §3.3); [`MotorModel::ForceBased`] takes K and D in
-//! N·m/rad and N·m·s/rad, as PhysX does.
+//! makes K = 80 collapse a quadruped (docs/tasks/common.md, "Actions and drives"); [`MotorModel::ForceBased`] takes K
+//! and D in N·m/rad and N·m·s/rad, as PhysX does.
 
 use rapier3d::prelude::*;
 

@@ -396,7 +396,7 @@ impl Robot {
         if let Some(h) = root_handle {
             let (mb, _) = world.state.multibody_joints.get_mut(h).expect("robot joint in its world");
             mb.generalized_velocity_mut().fill(0.0);
-            // `true`: take the free root's pose from the root body just placed (crates.md §3.1).
+            // `true`: take the free root's pose from the root body just placed (docs/tasks/common.md).
             mb.forward_kinematics(&world.state.bodies, true);
             mb.update_rigid_bodies(&mut world.state.bodies, true);
         }

@@ -26,7 +26,7 @@ pub struct RobotSpec<'a> {
     pub fixed_root: bool,
     /// Friction of every collider not listed in `friction_by_collider` (ManiSkill default 0.3).
     pub default_friction: f32,
-    /// Friction by `<collision name="…">`, e.g. ANYmal's feet at 2.0 (`tasks.md` §2.8).
+    /// Friction by `<collision name="…">`, e.g. ANYmal's feet at 2.0 (docs/tasks/quadruped-reach.md).
     pub friction_by_collider: &'a [(&'a str, f32)],
 }
 
@@ -45,7 +45,7 @@ impl Robot {
     /// Every link becomes a dynamic body with gravity scale 0 (the task decides which weights apply,
     /// see [`crate::world::PointWeight`]) that never sleeps; every `<collision>` becomes a collider of
     /// density 0 (the URDF `<inertial>` gives the mass), in the robot collision group (no
-    /// self-collisions), with restitution 0 and the spec's friction.
+    /// self-collisions), with restitution 0 and the task's friction (docs/tasks/common.md).
     pub fn insert(world: &mut World, spec: &RobotSpec) -> Result<Robot, SimError> {
         let path = spec.source;
         let urdf = urdf_rs::read_from_string(spec.urdf).map_err(|e| SimError::Urdf {

@@ -1,4 +1,4 @@
-//! The paper's tasks, each a world + robot + episode logic with ManiSkill3's semantics (spec `tasks.md`).
+//! The paper's tasks, each a world + robot + episode logic with ManiSkill3's semantics (docs/tasks/).
 
 pub mod push_cube;
 pub mod quadruped_reach;
@@ -74,7 +74,8 @@ pub fn world_version(task: common::config::TaskName) -> String {
     format!("{}/{version}", task.name())
 }
 
-/// A pose as ManiSkill flattens it into observations: `[x, y, z, qw, qx, qy, qz]` (`tasks.md` §3.4, §4.4).
+/// A pose as ManiSkill flattens it into observations: `[x, y, z, qw, qx, qy, qz]` (docs/tasks/push-cube.md;
+/// docs/tasks/transport-box.md).
 pub fn pose_to_obs(pose: &Pose) -> [f32; 7] {
     let (p, q) = (pose.translation, pose.rotation);
     [p.x, p.y, p.z, q.w, q.x, q.y, q.z]
@@ -82,7 +83,7 @@ pub fn pose_to_obs(pose: &Pose) -> [f32; 7] {
 
 /// Speeds (m/s or rad/s) beyond which a manipulation world is no longer the physics we simulate but a
 /// solver blow-up; the step is then reported as a terminal fail with finite observations. PhysX caps
-/// every joint at 100 rad/s (`tasks.md` §1), so no ManiSkill joint, or object it pushes, goes faster.
+/// every joint at 100 rad/s (docs/tasks/common.md), so no ManiSkill joint, or object it pushes, goes faster.
 /// (rapier has no such cap, and the drives never come near it: under 1,500 steps of uniformly random
 /// actions the fastest joint reached 1.3 rad/s on the Panda and 6.0 rad/s on the G1.)
 pub const MANIPULATION_DIVERGED_SPEED: f32 = 100.0;

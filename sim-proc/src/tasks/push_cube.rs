@@ -1,4 +1,4 @@
-//! `push-cube`: ManiSkill3's PushCube-v1 (spec `tasks.md` §3) on our Panda URDF.
+//! `push-cube`: ManiSkill3's PushCube-v1 (docs/tasks/push-cube.md) on our Panda URDF.
 //!
 //! Push a 4 cm cube lying on a table into a goal region 0.2 m in front of it (+x) with a fixed-base Franka
 //! Panda. 35 observations, 8 actions (7 arm joint deltas + 1 absolute gripper target), 50 control steps
@@ -24,7 +24,7 @@ pub const URDF: &str = include_str!("../../assets/panda.urdf");
 /// Where [`URDF`] lives in the repository (named in errors).
 pub const URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/panda.urdf");
 
-/// Driven joints in qpos order (`tasks.md` §3.3): the 7 arm joints, then both fingers.
+/// Driven joints in qpos order (docs/tasks/push-cube.md): the 7 arm joints, then both fingers.
 pub const JOINT_NAMES: [&str; DOF] = [
     "panda_joint1",
     "panda_joint2",
@@ -38,13 +38,13 @@ pub const JOINT_NAMES: [&str; DOF] = [
 ];
 /// Driven joints (qpos/qvel entries): 7 arm + 2 fingers.
 pub const DOF: usize = 9;
-/// Number of actions: 7 arm deltas, then 1 gripper target shared by both fingers (`tasks.md` §3.2).
+/// Number of actions: 7 arm deltas, then 1 gripper target shared by both fingers (docs/tasks/push-cube.md).
 pub const ACT_DIM: usize = 8;
-/// Number of observations (`tasks.md` §3.4).
+/// Number of observations (docs/tasks/push-cube.md).
 pub const OBS_DIM: usize = 35;
 /// Arm joints (action indices 0–6).
 pub const ARM_DOF: usize = 7;
-/// The reset keyframe (`tasks.md` §3.5): arm `[0, π/8, 0, −5π/8, 0, 3π/4, π/4]`, fingers open at 0.04 m.
+/// The reset keyframe (docs/tasks/push-cube.md): arm `[0, π/8, 0, −5π/8, 0, 3π/4, π/4]`, fingers open at 0.04 m.
 pub const REST_QPOS: [f32; DOF] = [
     0.0,
     std::f32::consts::PI / 8.0,
@@ -56,86 +56,68 @@ pub const REST_QPOS: [f32; DOF] = [
     0.04,
     0.04,
 ];
-/// Standard deviation of the per-joint reset noise, rad (`robot_init_qpos_noise`, `tasks.md` §3.5).
+/// Standard deviation of the per-joint reset noise, rad (`robot_init_qpos_noise`, docs/tasks/push-cube.md).
 pub const QPOS_NOISE_STD: f32 = 0.02;
-/// Robot base position, m; identity rotation (`tasks.md` §3.5).
+/// Robot base position, m; identity rotation (docs/tasks/push-cube.md).
 pub const BASE_POSITION: [f32; 3] = [-0.615, 0.0, 0.0];
-/// Arm Δq per unit action, rad (`pd_joint_delta_pos`, ±0.1, `tasks.md` §3.2).
+/// Arm Δq per unit action, rad (`pd_joint_delta_pos`, ±0.1, docs/tasks/push-cube.md).
 pub const ARM_ACTION_SCALE: f32 = 0.1;
 /// Gripper target = `GRIPPER_TARGET[0] + GRIPPER_TARGET[1]·a` m, i.e. 0.5·(0.04 + (−0.01)) +
-/// 0.5·(0.04 − (−0.01))·a ∈ [−0.01, 0.04], for both fingers (mimic; `tasks.md` §3.2, §7 pitfall 3).
+/// 0.5·(0.04 − (−0.01))·a ∈ [−0.01, 0.04], for both fingers (mimic; docs/tasks/push-cube.md; docs/tasks/common.md,
+/// "Pitfalls" 3).
 pub const GRIPPER_TARGET: [f32; 2] = [0.015, 0.025];
-/// Drive gains of all 9 joints: stiffness 1e3, damping 1e2, force limit 100 (`tasks.md` §3.2).
+/// Drive gains of all 9 joints: stiffness 1e3, damping 1e2, force limit 100 (docs/tasks/push-cube.md).
 pub const DRIVE_GAINS: PdGains = PdGains { stiffness: 1e3, damping: 1e2, force_limit: 100.0 };
-/// Physics steps per control step: 100 Hz / 20 Hz (`tasks.md` §3.1).
+/// Physics steps per control step: 100 Hz / 20 Hz (docs/tasks/push-cube.md).
 pub const SUBSTEPS: usize = 5;
-/// Physics step, s (`tasks.md` §3.1).
+/// Physics step, s (docs/tasks/push-cube.md).
 pub const DT: f32 = 0.01;
-/// Finger material friction (`tasks.md` §3.8).
+/// Finger material friction (docs/tasks/push-cube.md).
 pub const FINGER_FRICTION: f32 = 2.0;
-/// Every other material: table, cube, ground, other links (ManiSkill default, `tasks.md` §1, §3.8).
+/// Every other material: table, cube, ground, other links (ManiSkill default, docs/tasks/common.md;
+/// docs/tasks/push-cube.md).
 pub const DEFAULT_FRICTION: f32 = 0.3;
-/// Cube half size, m (`tasks.md` §3.5).
+/// Cube half size, m (docs/tasks/push-cube.md).
 pub const CUBE_HALF_SIZE: f32 = 0.02;
-/// Cube density, kg/m³ (PhysX default; 0.04³ m³ → 0.064 kg, `tasks.md` §1, §3.5).
+/// Cube density, kg/m³ (PhysX default; 0.04³ m³ → 0.064 kg, docs/tasks/common.md; docs/tasks/push-cube.md).
 pub const CUBE_DENSITY: f32 = 1000.0;
-/// Cube x and y are drawn from U(−0.1, 0.1) each (`tasks.md` §3.5).
+/// Cube x and y are drawn from U(−0.1, 0.1) each (docs/tasks/push-cube.md).
 pub const CUBE_XY_RANGE: [f32; 2] = [-0.1, 0.1];
-/// Goal = cube xy + (0.1 + goal radius, 0) (`tasks.md` §3.5).
+/// Goal = cube xy + (0.1 + goal radius, 0) (docs/tasks/push-cube.md).
 pub const GOAL_FROM_CUBE: [f32; 2] = [0.2, 0.0];
-/// Goal-region radius = success distance, m (`tasks.md` §3.5, §3.6).
+/// Goal-region radius = success distance, m (docs/tasks/push-cube.md).
 pub const GOAL_RADIUS: f32 = 0.1;
-/// Height of the (visual-only) goal region, the third `goal_pos` entry (`tasks.md` §3.4).
+/// Height of the (visual-only) goal region, the third `goal_pos` entry (docs/tasks/push-cube.md).
 pub const GOAL_Z: f32 = 1e-3;
-/// The table box in world axes (the 90°-rotated ManiSkill table, `tasks.md` §3.5): half extents ...
+/// The table box in world axes (the 90°-rotated ManiSkill table, docs/tasks/push-cube.md): half extents ...
 pub const TABLE_HALF_EXTENTS: [f32; 3] = [0.6045, 1.209, 0.4598];
 /// ... and centre, so it spans x ∈ [−0.7245, 0.4845], y ∈ [−1.209, 1.209], z ∈ [−0.9196, 0].
 pub const TABLE_CENTRE: [f32; 3] = [-0.12, 0.0, -0.4598];
-/// The floor under the table, m (`tasks.md` §3.5).
+/// The floor under the table, m (docs/tasks/push-cube.md).
 pub const GROUND_ALTITUDE: f32 = -0.919_642_9;
-/// The push point relative to the cube centre: 2.5 cm behind it (−x) (`tasks.md` §3.7).
+/// The push point relative to the cube centre: 2.5 cm behind it (−x) (docs/tasks/push-cube.md).
 pub const PUSH_OFFSET: [f32; 3] = [-CUBE_HALF_SIZE - 0.005, 0.0, 0.0];
-/// The TCP is "at the push point" within this distance, m (`tasks.md` §3.7).
+/// The TCP is "at the push point" within this distance, m (docs/tasks/push-cube.md).
 pub const REACHED_DISTANCE: f32 = 0.01;
-/// Success needs the cube no higher than this, m: ManiSkill's 0.02 + 0.005 (`tasks.md` §3.6).
-///
-/// Kept as specified (spec §7 pitfall 5): the window is one-sided, and rapier's resting cube sits
-/// slightly *lower* than PhysX's 0.02. Measured with this task's solver (`tests/push_cube.rs`,
-/// `cube_rests_below_the_success_height`): at rest anywhere on the table the cube's centre is at
-/// z = 0.019931 (0.07 mm of contact sink, no measurable jitter), 5.07 mm below the bound; while the
-/// scripted policy pushes it, it stays below 0.0205. Only a cube lifted, or tipped onto an edge
-/// (centre ≥ 0.028), exceeds it, as in ManiSkill.
+/// Success needs the cube no higher than this, m: ManiSkill's 0.02 + 0.005, kept unchanged (rapier's cube
+/// rests 5 mm below it; docs/tasks/push-cube.md, "The success height").
 pub const SUCCESS_MAX_CUBE_Z: f32 = CUBE_HALF_SIZE + 0.005;
 /// A cube spinning faster than this, rad/s, is a solver blow-up (a 4 cm cube flicked by a finger
 /// moving at 1 m/s spins at about 50 rad/s).
 pub const DIVERGED_CUBE_SPIN: f32 = 1000.0;
-/// The dense reward at success (`tasks.md` §3.7: the code uses 4) and its normaliser.
+/// The dense reward at success (docs/tasks/push-cube.md: the code uses 4) and its normaliser.
 pub const MAX_REWARD: f32 = 4.0;
 /// The TCP frame `panda_hand_tcp` in the `panda_link7` body: T(0 0 0.107)·Rz(−π/4)·T(0 0 0.1034)
-/// (`tasks.md` §5.2): translation ...
+/// (docs/tasks/push-cube.md, "Robot model"): translation ...
 pub const TCP_IN_LINK7: [f32; 3] = [0.0, 0.0, 0.107 + 0.1034];
 /// ... and the rotation angle about z, rad.
 pub const TCP_YAW_IN_LINK7: f32 = -std::f32::consts::FRAC_PI_4;
 
-/// Joint model, chosen by measurement: multibody (reduced coordinates).
-///
-/// With impulse joints the Panda's chain does not hold together under its K = 1e3 drives and its mass
-/// ratios (link1's 0.70 kg·m² against 2e-6 kg·m² fingers): during a scripted push the links drift off
-/// the poses their joint coordinates give by up to 43 cm (4 solver iterations), 9 cm (8) or 5 cm (1
-/// iteration of 4 PGS passes), and the scripted pusher succeeds in only 4–6 of 10 episodes. Multibody
-/// joints are exact (|TCP − FK(q)| ≤ 6e-7 m) and the pusher succeeds in 20 of 20. Speed: see
-/// `benches/sim.rs` (with [`SOLVER`] a multibody control step costs about what an impulse one does at
-/// rapier's default 4 iterations).
+/// Joint model, chosen by measurement: multibody (docs/tasks/push-cube.md, "Joint model and solver").
 pub const JOINT_MODEL: JointModel = JointModel::Multibody;
 
-/// The world's physics settings: one TGS substep per 10 ms step with 16 PGS passes.
-///
-/// ManiSkill runs PhysX TGS at 15 position / 1 velocity iterations (`tasks.md` §3.1). A multibody's cost
-/// is dominated by its mass matrix, rebuilt once per substep, while extra PGS passes are cheap, and the
-/// drives' coupled motor constraints need the passes to converge: the first-step response of joint 1
-/// to alternating ±1 arm actions is 0.0218 rad converged (32 substeps × 8 passes), 0.0212 here, but
-/// 0.0158 with 8 passes, 0.0057 with 4 and 0.0062 at rapier's default 4 substeps × 1 pass. Contacts are
-/// unaffected (the cube rests at the same height for every setting tried).
+/// The world's physics settings: one TGS substep per 10 ms step with 16 PGS passes, chosen by measurement
+/// (docs/tasks/push-cube.md, "Joint model and solver").
 pub const SOLVER: WorldSettings = WorldSettings {
     dt: DT,
     solver_iterations: 1,
@@ -146,19 +128,12 @@ pub const SOLVER: WorldSettings = WorldSettings {
 };
 
 /// Candidate settings closer to ManiSkill's arm speed (issue 22; **not** the task's: adopting them changes
-/// the world the shipped checkpoints were trained in): [`SOLVER`] with two substeps per 10 ms step.
-///
-/// A light joint's first control step at a = +1 is set by how often the PD drive is integrated per
-/// physics step, nearly the massless limit 0.1·(1 − (1 + 0.1/n)^(−5n)) rad for n integrations: PhysX's
-/// TGS integrates at each of its 15 position iterations (panda_joint5–7: 0.0390–0.0392 rad; with 1
-/// iteration 0.0371–0.0379, 4: 0.0388–0.0390), our single substep once (0.0377–0.0379, 0.965×). Two
-/// substeps give 0.0384–0.0386 (0.98×) at ≈ 1.6× the cost per control step (≈ +125 µs on the shared
-/// 2-core host, ≈ 200 → 320 µs); four give 0.0389 (0.99×, ≈ 2.8×); fifteen match PhysX (≈ 10×). PGS
-/// passes do not matter for it. Measured by `bench/maniskill/arm.py speed|cost` (README there).
+/// the world the shipped checkpoints were trained in): [`SOLVER`] with two substeps per 10 ms step
+/// (docs/tasks/push-cube.md, "A closer match, not adopted").
 pub const MANISKILL_MATCHED_SOLVER: WorldSettings = WorldSettings { solver_iterations: 2, ..SOLVER };
 
 /// The Panda SRDF's `disable_collisions` pairs (`mani_skill/assets/robots/panda/panda_v2.srdf`, 38
-/// pairs; `tasks.md` §3.2), with `panda_hand` read as `panda_link7` (merged into it in our URDF): the
+/// pairs; docs/tasks/push-cube.md), with `panda_hand` read as `panda_link7` (merged into it in our URDF): the
 /// two link7–hand pairs vanish and link6–hand repeats link6–link7, leaving these 35. Pairs of links
 /// joined by a joint are disabled by the loader anyway.
 pub const DISABLED_SELF_COLLISIONS: [(&str, &str); 35] = [
@@ -222,7 +197,7 @@ pub struct ResetOptions {
     pub goal: Option<[f32; 2]>,
 }
 
-/// The terms of the dense reward (`tasks.md` §3.7), as computed for the last step.
+/// The terms of the dense reward (docs/tasks/push-cube.md), as computed for the last step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
     /// ‖push point − TCP‖, 3-D, m.
@@ -237,7 +212,7 @@ pub struct RewardTerms {
 
 impl RewardTerms {
     /// ManiSkill's dense reward: reach = 1 − tanh(5·d_push); once the TCP is within 1 cm of the push
-    /// point, + place = 1 − tanh(5·d_goal) and + place·(1 − tanh(5·z_dev)); 4 on success (`tasks.md` §3.7).
+    /// point, + place = 1 − tanh(5·d_goal) and + place·(1 − tanh(5·z_dev)); 4 on success (docs/tasks/push-cube.md).
     pub fn dense(&self) -> f32 {
         if self.success {
             return MAX_REWARD;
@@ -256,7 +231,7 @@ impl RewardTerms {
     }
 }
 
-/// Success by ManiSkill's rule (`tasks.md` §3.6): the cube's xy within 0.1 m of the goal and the cube
+/// Success by ManiSkill's rule (docs/tasks/push-cube.md): the cube's xy within 0.1 m of the goal and the cube
 /// not above 0.025 m.
 pub fn is_success(cube: [f32; 3], goal: [f32; 2]) -> bool {
     let (dx, dy) = (cube[0] - goal[0], cube[1] - goal[1]);
@@ -446,7 +421,7 @@ impl PushCube {
             self.goal = goal;
         }
         self.robot.place(&mut self.world, base_pose(), &qpos);
-        // ManiSkill's controller reset: targets = the current qpos (`tasks.md` §1).
+        // ManiSkill's controller reset: targets = the current qpos (docs/tasks/common.md).
         self.targets = qpos;
         self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
         self.world.place_body_at_rest(self.cube, Pose::from_translation(cube.into()));
@@ -534,7 +509,7 @@ impl PushCube {
         *self.world.state.bodies[self.link7].position() * tcp_in_link7()
     }
 
-    /// The current observation (35, `tasks.md` §3.4 order).
+    /// The current observation (35, in the order of docs/tasks/push-cube.md).
     pub fn obs(&self) -> &[f32] {
         &self.obs
     }
@@ -641,7 +616,7 @@ impl PushCube {
     }
 }
 
-/// The robot base pose: (−0.615, 0, 0), identity rotation (`tasks.md` §3.5).
+/// The robot base pose: (−0.615, 0, 0), identity rotation (docs/tasks/push-cube.md).
 pub fn base_pose() -> Pose {
     Pose::from_translation(BASE_POSITION.into())
 }

@@ -1,4 +1,4 @@
-//! `quadruped-reach`: ManiSkill3's AnymalC-Reach-v1 (spec `tasks.md` §2) on our ANYmal C URDF.
+//! `quadruped-reach`: ManiSkill3's AnymalC-Reach-v1 (docs/tasks/quadruped-reach.md) on our ANYmal C URDF.
 //!
 //! Walk the robot's base to within 0.35 m of a goal 2–3 m ahead within 200 control steps (10 s),
 //! without the base touching anything. 35 observations, 12 delta-position actions.
@@ -24,40 +24,41 @@ pub const URDF: &str = include_str!("../../assets/anymal_c.urdf");
 /// Where [`URDF`] lives in the repository (named in errors; the MuJoCo benchmark loads the same file).
 pub const URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/anymal_c.urdf");
 
-/// Actuated joints in action/qpos order (`tasks.md` §2.3): indices 2, 6, 10 are the left-hind leg.
+/// Actuated joints in action/qpos order (docs/tasks/quadruped-reach.md): indices 2, 6, 10 are the left-hind leg.
 pub const JOINT_NAMES: [&str; 12] = [
     "LF_HAA", "RF_HAA", "LH_HAA", "RH_HAA", "LF_HFE", "RF_HFE", "LH_HFE", "RH_HFE", "LF_KFE", "RF_KFE", "LH_KFE",
     "RH_KFE",
 ];
 /// Number of actions.
 pub const ACT_DIM: usize = 12;
-/// Number of observations (`tasks.md` §2.4).
+/// Number of observations (docs/tasks/quadruped-reach.md).
 pub const OBS_DIM: usize = 35;
-/// The "standing" keyframe's joint positions (`tasks.md` §2.5).
+/// The "standing" keyframe's joint positions (docs/tasks/quadruped-reach.md).
 pub const STANDING_QPOS: [f32; 12] = [0.03, -0.03, 0.03, -0.03, 0.4, 0.4, -0.4, -0.4, -0.8, -0.8, 0.8, 0.8];
-/// The keyframe's base height, m (`tasks.md` §2.5).
+/// The keyframe's base height, m (docs/tasks/quadruped-reach.md).
 pub const STANDING_HEIGHT: f32 = 0.545;
-/// Δq per unit action, rad (`pd_joint_delta_pos`, ±0.225, `tasks.md` §2.2).
+/// Δq per unit action, rad (`pd_joint_delta_pos`, ±0.225, docs/tasks/quadruped-reach.md).
 pub const ACTION_SCALE: f32 = 0.225;
-/// Drive gains, all 12 joints (`tasks.md` §2.2).
+/// Drive gains, all 12 joints (docs/tasks/quadruped-reach.md).
 pub const DRIVE_GAINS: PdGains = PdGains { stiffness: 80.0, damping: 2.0, force_limit: 100.0 };
-/// Physics steps per control step: 100 Hz / 20 Hz (`tasks.md` §2.1).
+/// Physics steps per control step: 100 Hz / 20 Hz (docs/tasks/quadruped-reach.md).
 pub const SUBSTEPS: usize = 5;
 /// Physics step, s.
 pub const DT: f32 = 0.01;
-/// Foot material friction (`tasks.md` §2.8).
+/// Foot material friction (docs/tasks/quadruped-reach.md).
 pub const FOOT_FRICTION: f32 = 2.0;
-/// Every other material, including the ground (ManiSkill default, `tasks.md` §1).
+/// Every other material, including the ground (ManiSkill default, docs/tasks/common.md).
 pub const DEFAULT_FRICTION: f32 = 0.3;
-/// The only mass that feels gravity: ManiSkill's `base` link (`tasks.md` §2.2, §7 pitfall 1) ...
+/// The only mass that feels gravity: ManiSkill's `base` link (docs/tasks/quadruped-reach.md; docs/tasks/common.md,
+/// "Pitfalls" 1) ...
 pub const BASE_LINK_MASS: f32 = 6.222;
-/// ... at that link's own COM, in the base frame (`tasks.md` §5.1a).
+/// ... at that link's own COM, in the base frame (docs/tasks/quadruped-reach.md, "Robot model").
 pub const BASE_LINK_COM: [f32; 3] = [-0.018, -0.002, 0.024];
-/// Success radius, m (`tasks.md` §2.6).
+/// Success radius, m (docs/tasks/quadruped-reach.md).
 pub const SUCCESS_RADIUS: f32 = 0.35;
-/// Net contact force above which the base has fallen / a knee touches, N (`tasks.md` §2.6, §2.7).
+/// Net contact force above which the base has fallen / a knee touches, N (docs/tasks/quadruped-reach.md).
 pub const CONTACT_FORCE_THRESHOLD: f32 = 1.0;
-/// Goal x ~ U(GOAL_X) (`tasks.md` §2.5).
+/// Goal x ~ U(GOAL_X) (docs/tasks/quadruped-reach.md).
 pub const GOAL_X: [f32; 2] = [2.0, 3.0];
 /// Goal y ~ U(GOAL_Y).
 pub const GOAL_Y: [f32; 2] = [-1.0, 1.0];
@@ -123,7 +124,7 @@ pub struct RobotState {
     pub qvel: [f32; ACT_DIM],
 }
 
-/// The terms of the dense reward (`tasks.md` §2.7), as computed for the last step.
+/// The terms of the dense reward (docs/tasks/quadruped-reach.md), as computed for the last step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
     /// ‖goal_xy − base_xy‖, m.
@@ -142,7 +143,7 @@ pub struct RewardTerms {
 
 impl RewardTerms {
     /// ManiSkill's dense reward: 1 + 2·(1 − tanh d) − 2·v_z² − 0.05·(ω_x² + ω_y²) − 1·contact
-    /// − 0.05·‖q − q_stand‖, and 0 on a fall (`tasks.md` §2.7).
+    /// − 0.05·‖q − q_stand‖, and 0 on a fall (docs/tasks/quadruped-reach.md).
     pub fn dense(&self) -> f32 {
         if self.fail {
             return 0.0;
@@ -350,7 +351,7 @@ impl QuadrupedReach {
             self.robot.place(&mut self.world, pose, &STANDING_QPOS);
         }
         self.goal_offset = self.effects.goal_offset;
-        // Same draw order as ManiSkill: x first, then y (`tasks.md` §2.5).
+        // Same draw order as ManiSkill: x first, then y (docs/tasks/quadruped-reach.md).
         let ux: f32 = rng.random();
         let uy: f32 = rng.random();
         self.goal = [
@@ -459,7 +460,7 @@ impl QuadrupedReach {
         }
     }
 
-    /// The current observation (35, `tasks.md` §2.4 order).
+    /// The current observation (35, in the order of docs/tasks/quadruped-reach.md).
     pub fn obs(&self) -> &[f32] {
         &self.obs
     }

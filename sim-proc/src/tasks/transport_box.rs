@@ -1,4 +1,4 @@
-//! `transport-box`: ManiSkill3's UnitreeG1TransportBox-v1 (spec `tasks.md` §4) on our G1 upper-body URDF.
+//! `transport-box`: ManiSkill3's UnitreeG1TransportBox-v1 (docs/tasks/transport-box.md) on our G1 upper-body URDF.
 //!
 //! A G1 upper body welded at the pelvis turns to the table behind its right side (−y), grasps a
 //! 4.147 kg box between both hands, turns to the other table (+y), puts the box down and lets go.
@@ -22,7 +22,7 @@ pub const URDF: &str = include_str!("../../assets/g1_upper_body.urdf");
 /// Where [`URDF`] lives in the repository (named in errors).
 pub const URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/g1_upper_body.urdf");
 
-/// Actuated joints in action/qpos order (`tasks.md` §4.3): torso, the arms interleaved left/right, then
+/// Actuated joints in action/qpos order (docs/tasks/transport-box.md): torso, the arms interleaved left/right, then
 /// the hands breadth-first.
 pub const JOINT_NAMES: [&str; ACT_DIM] = [
     "torso_joint",
@@ -51,38 +51,38 @@ pub const JOINT_NAMES: [&str; ACT_DIM] = [
     "left_two_joint",
     "right_two_joint",
 ];
-/// Number of actions = actuated joints (`tasks.md` §4.2).
+/// Number of actions = actuated joints (docs/tasks/transport-box.md).
 pub const ACT_DIM: usize = 25;
-/// Number of observations (`tasks.md` §4.4).
+/// Number of observations (docs/tasks/transport-box.md).
 pub const OBS_DIM: usize = 77;
 /// Action indices 0–10 (torso and arms) move Δq = 0.2·a rad, 11–24 (hand joints) Δq = 0.5·a rad
-/// (`tasks.md` §4.2).
+/// (docs/tasks/transport-box.md).
 pub const BODY_DOF: usize = 11;
 /// Torso and arm Δq per unit action, rad.
 pub const BODY_ACTION_SCALE: f32 = 0.2;
 /// Hand-joint Δq per unit action, rad.
 pub const HAND_ACTION_SCALE: f32 = 0.5;
-/// Drive gains of all 25 joints: stiffness 1e3, damping 1e2, force limit 100 (`tasks.md` §4.2).
+/// Drive gains of all 25 joints: stiffness 1e3, damping 1e2, force limit 100 (docs/tasks/transport-box.md).
 pub const DRIVE_GAINS: PdGains = PdGains { stiffness: 1e3, damping: 1e2, force_limit: 100.0 };
 /// The reset pose: all zero except the shoulder rolls, left +1.25, right −1.25 (arms raised sideways;
-/// `tasks.md` §4.5). No noise.
+/// docs/tasks/transport-box.md). No noise.
 pub const REST_QPOS: [f32; ACT_DIM] = {
     let mut q = [0.0; ACT_DIM];
     q[3] = 1.25;
     q[4] = -1.25;
     q
 };
-/// Pelvis position, m; identity rotation, welded (`tasks.md` §4.5).
+/// Pelvis position, m; identity rotation, welded (docs/tasks/transport-box.md).
 pub const PELVIS_POSITION: [f32; 3] = [-0.1, 0.0, 0.755];
-/// Physics steps per control step: 100 Hz / 20 Hz (`tasks.md` §4.1).
+/// Physics steps per control step: 100 Hz / 20 Hz (docs/tasks/transport-box.md).
 pub const SUBSTEPS: usize = 5;
-/// Physics step, s (`tasks.md` §4.1).
+/// Physics step, s (docs/tasks/transport-box.md).
 pub const DT: f32 = 0.01;
-/// Finger and palm material friction (`tasks.md` §4.8).
+/// Finger and palm material friction (docs/tasks/transport-box.md).
 pub const HAND_FRICTION: f32 = 2.0;
-/// Every other material: box, tables, ground, other links (`tasks.md` §1, §4.8).
+/// Every other material: box, tables, ground, other links (docs/tasks/common.md; docs/tasks/transport-box.md).
 pub const DEFAULT_FRICTION: f32 = 0.3;
-/// Each table is a box of these half extents (`tasks.md` §4.5) ...
+/// Each table is a box of these half extents (docs/tasks/transport-box.md) ...
 pub const TABLE_HALF_EXTENTS: [f32; 3] = [0.829_028_6, 0.414_514_3, 0.315_306_14];
 /// ... standing on the ground, so its top is at z = 0.630612274.
 pub const TABLE_TOP: f32 = 2.0 * TABLE_HALF_EXTENTS[2];
@@ -90,11 +90,11 @@ pub const TABLE_TOP: f32 = 2.0 * TABLE_HALF_EXTENTS[2];
 pub const DESTINATION_TABLE_XY: [f32; 2] = [0.0, 0.66];
 /// ... and of `table-2`, where the box starts (−y).
 pub const START_TABLE_XY: [f32; 2] = [0.0, -0.66];
-/// Box half extents, m (`tasks.md` §4.5).
+/// Box half extents, m (docs/tasks/transport-box.md).
 pub const BOX_HALF_EXTENTS: [f32; 3] = [0.18, 0.12, 0.12];
-/// Box density, kg/m³: 0.36 × 0.24 × 0.24 m³ × 200 = 4.1472 kg (`tasks.md` §4.5).
+/// Box density, kg/m³: 0.36 × 0.24 × 0.24 m³ × 200 = 4.1472 kg (docs/tasks/transport-box.md).
 pub const BOX_DENSITY: f32 = 200.0;
-/// Box x ~ U(−0.05, 0.2) − 0.1 (`tasks.md` §4.5; the code, not the docstring).
+/// Box x ~ U(−0.05, 0.2) − 0.1 (docs/tasks/transport-box.md; the code, not the docstring).
 pub const BOX_X_RANGE: [f32; 2] = [-0.15, 0.10];
 /// Box y ~ U(−0.05, 0.05) − 0.37.
 pub const BOX_Y_RANGE: [f32; 2] = [-0.42, -0.32];
@@ -102,62 +102,36 @@ pub const BOX_Y_RANGE: [f32; 2] = [-0.42, -0.32];
 pub const BOX_SPAWN_Z: f32 = 0.7508;
 /// Box yaw ~ U(0, π/6) about z (`random_quaternions(lock_x, lock_y, bounds=(0, π/6))`).
 pub const BOX_YAW_RANGE: [f32; 2] = [0.0, std::f32::consts::FRAC_PI_6];
-/// The right hand's grasp point in the box frame (`tasks.md` §4.6) ...
+/// The right hand's grasp point in the box frame (docs/tasks/transport-box.md) ...
 pub const RIGHT_GRASP_POINT: [f32; 3] = [-0.165, 0.07, 0.05];
 /// ... and the left hand's.
 pub const LEFT_GRASP_POINT: [f32; 3] = [0.165, 0.07, 0.05];
-/// A hand holds the box when the L1 norm of its links' summed contact force exceeds this, N (`tasks.md`
-/// §4.6, §7 pitfall 4).
+/// A hand holds the box when the L1 norm of its links' summed contact force exceeds this, N
+/// (docs/tasks/transport-box.md; docs/tasks/common.md, "Pitfalls" 4).
 pub const GRASP_FORCE: f32 = 10.0;
 /// ... and its TCP is below its grasp point + this, m.
 pub const GRASP_TCP_Z_MARGIN: f32 = 0.04;
-/// The box is "at the correct table" in height when its centre is in this open window, m.
-///
-/// ManiSkill's window is (0.750, 0.751) around PhysX's resting height 0.75061 (`tasks.md` §4.6, §7
-/// pitfall 5), and it is kept unchanged because rapier's resting height sits inside it with the same
-/// margins. Measured with this task's solver (`tests/transport_box.rs`,
-/// `box_rests_inside_the_success_window`): dropped from 0.7508 onto either table at yaws 0…π/2 and
-/// positions across both tables, the box settles at z = 0.75053–0.75055 (0.07 mm deeper than PhysX:
-/// rapier's soft contacts converge to well under their 1 mm allowed linear error at this mass), with no
-/// measurable jitter at rest (< 1e-7 m); put down and released by the hands (the scripted transport in
-/// the same tests) it is at 0.75060–0.75071 when the success registers, still settling, and then
-/// comes to rest at 0.75053 too. That is 0.53 mm above the lower bound and 0.46 mm below
-/// the upper one (PhysX: 0.61 / 0.39 mm), so a box still held ≥ 0.5 mm above the table, or one tilted
-/// onto an edge, fails as in ManiSkill.
+/// The box is "at the correct table" in height when its centre is in this open window, m: ManiSkill's,
+/// unchanged, since rapier's box rests inside it with PhysX's margins (docs/tasks/transport-box.md,
+/// "The success height").
 pub const SUCCESS_BOX_Z: [f32; 2] = [0.750, 0.751];
-/// The box is over the destination table when −0.78 < x < 0.78 and 0.3 < y < 1.0 (`tasks.md` §4.6).
+/// The box is over the destination table when −0.78 < x < 0.78 and 0.3 < y < 1.0 (docs/tasks/transport-box.md).
 pub const SUCCESS_BOX_XY: [[f32; 2]; 2] = [[-0.78, 0.78], [0.3, 1.0]];
-/// The torso faces the start table when −1.7 < q₀ < −1.4 (`tasks.md` §4.6).
+/// The torso faces the start table when −1.7 < q₀ < −1.4 (docs/tasks/transport-box.md).
 pub const FACING_START_TABLE: [f32; 2] = [-1.7, -1.4];
-/// The dense reward at success (`tasks.md` §4.7) and its normaliser.
+/// The dense reward at success (docs/tasks/transport-box.md) and its normaliser.
 pub const MAX_REWARD: f32 = 5.0;
 /// The TCP frames in the merged elbow-roll bodies: palm (+0.12 x) then tcp (+0.07 x, ∓0.035 y)
-/// (`tasks.md` §5.3): left ...
+/// (docs/tasks/transport-box.md, "Robot model"): left ...
 pub const LEFT_TCP_IN_ELBOW_ROLL: [f32; 3] = [0.19, -0.035, 0.0];
 /// ... and right.
 pub const RIGHT_TCP_IN_ELBOW_ROLL: [f32; 3] = [0.19, 0.035, 0.0];
 
-/// Joint model, chosen by measurement: multibody (reduced coordinates).
-///
-/// Under random actions impulse joints let the G1's links drift off the poses their joint coordinates
-/// give by 8–15 cm at the TCPs (1–4 solver iterations, up to 8 PGS passes): the 1e-6 kg·m² fingers on
-/// K = 1e3 drives do not converge in maximal coordinates. Impulse joints for the 14 finger joints only
-/// (a multibody trunk) still leave the finger links 1–4 cm off. Multibody joints are exact
-/// (|TCP − FK(q)| ≤ 4e-7 m). They cost 3–5× more per step here (25 degrees of freedom; see
-/// `benches/sim.rs`), the price of a hand that can hold a box.
+/// Joint model, chosen by measurement: multibody (docs/tasks/transport-box.md, "Joint model and solver").
 pub const JOINT_MODEL: JointModel = JointModel::Multibody;
 
-/// The world's physics settings: one TGS substep per 10 ms step with 64 PGS passes.
-///
-/// ManiSkill runs PhysX TGS at 15 position / 1 velocity iterations (`tasks.md` §4.1). The multibody's
-/// 25 × 25 mass matrix, rebuilt once per substep, dominates the cost (about 0.2 ms per substep), while
-/// PGS passes are cheap (64 cost about 25% more than 16). The coupled arm drives need them: after one
-/// control step of alternating ±0.5 actions from the reset pose, the right shoulder pitch has moved
-/// +0.008 rad converged (32 substeps × 8 passes), −0.005 with these settings, −0.024 with 16 passes and
-/// −0.037 at rapier's default 4 substeps × 1 pass (which also costs 2.6× more). A cost of the single
-/// substep: a finger driven into its limit with the full 100 N·m force limit (ManiSkill's, 140× the
-/// URDF's 0.7 N·m) sits up to 0.043 rad past it; with 16 substeps the first-step overshoot falls from
-/// 0.02 to 0.002 rad, at about 16× the cost.
+/// The world's physics settings: one TGS substep per 10 ms step with 64 PGS passes, chosen by measurement
+/// (docs/tasks/transport-box.md, "Joint model and solver").
 pub const SOLVER: WorldSettings = WorldSettings {
     dt: DT,
     solver_iterations: 1,
@@ -167,7 +141,7 @@ pub const SOLVER: WorldSettings = WorldSettings {
     max_corrective_velocity: crate::world::RAPIER_MAX_CORRECTIVE_VELOCITY,
 };
 
-/// ManiSkill's self-collision groups (`g1_upper_body.py` `_after_init`, `tasks.md` §4.2): links that share
+/// ManiSkill's self-collision groups (`g1_upper_body.py` `_after_init`, docs/tasks/transport-box.md): links that share
 /// a group never collide. The left (right) hand group holds fingers one, three–six, the palm and the
 /// elbow-roll link (merged into one body in our URDF); the `two` links are left out on purpose. The
 /// torso group holds the torso and both shoulder-roll links.
@@ -185,7 +159,7 @@ pub const SELF_COLLISION_GROUPS: [&[&str]; 3] = [
 ];
 
 /// The colliders whose contact force with the box makes a hand's grasp force: five, three and the
-/// palm (`tasks.md` §4.6), left then right.
+/// palm (docs/tasks/transport-box.md), left then right.
 pub const GRASP_COLLIDERS: [[&str; 3]; 2] =
     [["left_five", "left_three", "left_palm"], ["right_five", "right_three", "right_palm"]];
 
@@ -216,7 +190,7 @@ pub struct ResetOptions {
     pub box_pose: Option<Pose>,
 }
 
-/// What the staged reward and success are computed from (`tasks.md` §4.6, §4.7), for the last step.
+/// What the staged reward and success are computed from (docs/tasks/transport-box.md), for the last step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
     /// Torso yaw q₀, rad.
@@ -243,12 +217,12 @@ impl RewardTerms {
         FACING_START_TABLE[0] < self.torso_yaw && self.torso_yaw < FACING_START_TABLE[1]
     }
 
-    /// Not grasped, on the destination table in xy and resting in z (`tasks.md` §4.6).
+    /// Not grasped, on the destination table in xy and resting in z (docs/tasks/transport-box.md).
     pub fn success(&self) -> bool {
         !self.grasped && self.at_table_xy && self.at_table_z
     }
 
-    /// ManiSkill's staged dense reward, later stages overwriting earlier ones (`tasks.md` §4.7):
+    /// ManiSkill's staged dense reward, later stages overwriting earlier ones (docs/tasks/transport-box.md):
     /// turn to −1.4; facing: arms down and TCPs to the grasp points; grasped: turn to +1.4; over the
     /// destination: open the arms; success: 5.
     pub fn dense(&self) -> f32 {
@@ -466,7 +440,7 @@ impl TransportBox {
             .unwrap_or(Pose::from_parts(Vector::new(x, y, BOX_SPAWN_Z), Rotation::from_rotation_z(yaw)));
         let qpos = options.qpos.unwrap_or(REST_QPOS);
         self.robot.place(&mut self.world, pelvis_pose(), &qpos);
-        // ManiSkill's controller reset: targets = the current qpos (`tasks.md` §1).
+        // ManiSkill's controller reset: targets = the current qpos (docs/tasks/common.md).
         self.targets = qpos;
         self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
         self.world.place_body_at_rest(self.box_body, box_pose);
@@ -567,7 +541,7 @@ impl TransportBox {
         [body(0) * left_tcp_in_elbow_roll(), body(1) * right_tcp_in_elbow_roll()]
     }
 
-    /// The current observation (77, `tasks.md` §4.4 order).
+    /// The current observation (77, in the order of docs/tasks/transport-box.md).
     pub fn obs(&self) -> &[f32] {
         &self.obs
     }
@@ -654,7 +628,7 @@ impl TransportBox {
     }
 }
 
-/// The pelvis pose: (−0.1, 0, 0.755), identity rotation (`tasks.md` §4.5).
+/// The pelvis pose: (−0.1, 0, 0.755), identity rotation (docs/tasks/transport-box.md).
 pub fn pelvis_pose() -> Pose {
     Pose::from_translation(PELVIS_POSITION.into())
 }
