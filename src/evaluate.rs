@@ -19,10 +19,7 @@ use common::rng::{Role, rng_for};
 use eval_proc::Evaluator;
 
 use crate::metrics::scenario_start;
-use crate::run_dir::{RunDir, RunSummary, last_success_rate};
-
-/// `run.json`'s `mode` of an evaluate-only run.
-pub const MODE: &str = "evaluate";
+use crate::run_dir::{RunDir, RunMode, RunStatus, RunSummary, last_success_rate};
 
 /// The step an evaluate-only run records: `start + 1` (the changed world), or 0 for an unchanged world.
 pub fn evaluation_step(cfg: &RunConfig) -> u64 {
@@ -74,12 +71,12 @@ pub fn run(run: &RunDir) -> anyhow::Result<RunSummary> {
     let eval_csv = run.dir.join("eval.csv");
     EvalCsv::create(&eval_csv)?.append(&report)?;
     let summary = RunSummary {
-        status: "complete".into(),
+        status: RunStatus::Complete,
         steps: 0,
         wall_seconds: t0.elapsed().as_secs_f64(),
         steps_per_second: 0.0,
         last_success_rate: last_success_rate(&eval_csv),
-        mode: MODE.into(),
+        mode: RunMode::Evaluate,
         restarts: 0,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };

@@ -16,7 +16,7 @@ use eval_proc::Evaluator;
 use learner_proc::stream::LearnerStream;
 use sim_proc::stream::{Advance, TrainingWorld};
 
-use crate::run_dir::{RunDir, RunSummary, last_success_rate};
+use crate::run_dir::{RunDir, RunMode, RunStatus, RunSummary, last_success_rate};
 use crate::supervisor::{Progress, RunFailure};
 
 /// Run `run` in this process.
@@ -95,12 +95,12 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
     let weights = run.dir.join(if interrupted { "interrupted.safetensors" } else { "final.safetensors" });
     stream.learner().save(&weights)?;
     let summary = RunSummary {
-        status: if interrupted { "interrupted" } else { "complete" }.into(),
+        status: if interrupted { RunStatus::Interrupted } else { RunStatus::Complete },
         steps: timing.steps,
         wall_seconds: t_run.elapsed().as_secs_f64(),
         steps_per_second: timing.steps_per_second(),
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
-        mode: "in-process".into(),
+        mode: RunMode::InProcess,
         restarts: 0,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };

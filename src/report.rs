@@ -27,6 +27,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::evaluate;
 use crate::metrics::{self, EvalRow, MeanStd, RunMetrics, Window};
+use crate::run_dir::{RunMode, RunStatus};
 
 /// Table 1's learning rows, in the paper's order: (method config name, label). Methods not listed
 /// follow them under their config name.
@@ -213,23 +214,16 @@ pub fn collect(dirs: &[PathBuf], window: Window) -> anyhow::Result<(Vec<RunRecor
 }
 
 fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
-    let summary: serde_json::Value = match std::fs::read_to_string(dir.join("run.json")) {
-        Ok(t) => serde_json::from_str(&t).context("run.json")?,
-        Err(_) => return Ok(None),
-    };
-    if summary["status"].as_str() != Some("complete") {
+    let Some(record) = crate::run_dir::RunRecord::read(dir)? else { return Ok(None) };
+    if record.status != RunStatus::Complete {
         return Ok(None);
     }
-    let evaluate_only = summary["mode"].as_str() == Some(evaluate::MODE);
+    let evaluate_only = record.mode == RunMode::Evaluate;
     let cfg_path = dir.join("config.toml");
     let cfg = RunConfig::from_toml(&std::fs::read_to_string(&cfg_path)?, &cfg_path)?;
-    // Numbers from another version of the task's world are not this world's (runs from before versions
-    // were recorded were made in version 1).
-    let world = sim_proc::tasks::world_version(cfg.task.name);
-    let made_in =
-        summary["provenance"]["world"].as_str().map_or_else(|| format!("{}/1", cfg.task.name.name()), str::to_string);
-    if made_in != world {
-        bail!("made in world {made_in}, the task's world is now {world}");
+    // Numbers from another version of the task's world are not this world's.
+    if let Some(why) = record.stale_world(cfg.task.name) {
+        bail!("{why}");
     }
     let evals = metrics::read_eval_csv(&dir.join("eval.csv"))?;
     // A rerun into the directory of a complete run that died without writing run.json leaves the old
@@ -248,7 +242,7 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
         cfg,
         evals,
         metrics,
-        wall_seconds: summary["wall_seconds"].as_f64().unwrap_or(0.0),
+        wall_seconds: record.wall_seconds,
     }))
 }
 

@@ -131,11 +131,9 @@ impl RunDir {
         if lock.try_lock().is_err() {
             bail!("{} is in use by another streamrl run", dir.display());
         }
-        let status = std::fs::read_to_string(dir.join("run.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["status"].as_str().map(str::to_string));
-        if status.as_deref() == Some("complete") {
+        // An unreadable record is no obstacle to resuming: it is replaced at the end.
+        let status = RunRecord::read(dir).ok().flatten().map(|r| r.status);
+        if status == Some(RunStatus::Complete) {
             bail!("{} is a complete run; nothing to resume", dir.display());
         }
         let _ = std::fs::remove_file(dir.join("run.json"));
@@ -148,11 +146,55 @@ impl RunDir {
     }
 }
 
+/// How a run ended (`run.json` `status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunStatus {
+    /// Every scheduled step and evaluation done.
+    Complete,
+    /// Stopped by Ctrl-C (or the sweep's stop); resumable.
+    Interrupted,
+    /// Stopped by an error.
+    Failed,
+}
+
+/// How a run was made (`run.json` `mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunMode {
+    /// The three libraries in one process (`streamrl run --in-process`).
+    InProcess,
+    /// sim-proc, learner-proc and eval-proc over iceoryx2.
+    ThreeProcess,
+    /// An evaluate-only run of a starting policy (`streamrl evaluate`).
+    Evaluate,
+}
+
+impl std::fmt::Display for RunStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RunStatus::Complete => "complete",
+            RunStatus::Interrupted => "interrupted",
+            RunStatus::Failed => "failed",
+        })
+    }
+}
+
+impl std::fmt::Display for RunMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RunMode::InProcess => "in-process",
+            RunMode::ThreeProcess => "three-process",
+            RunMode::Evaluate => "evaluate",
+        })
+    }
+}
+
 /// What a finished run reports (also written to `<run-dir>/run.json`).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RunSummary {
-    /// "complete", "interrupted" or "failed".
-    pub status: String,
+    /// How it ended.
+    pub status: RunStatus,
     /// Stream updates done.
     pub steps: u64,
     /// Wall time of the whole run in seconds.
@@ -161,31 +203,56 @@ pub struct RunSummary {
     pub steps_per_second: f64,
     /// Last evaluation's success rate, if any.
     pub last_success_rate: Option<f32>,
-    /// "in-process" or "three-process".
-    pub mode: String,
+    /// How it was made.
+    pub mode: RunMode,
     /// Times the supervisor restarted the pipeline from a checkpoint (`supervisor.restart`).
     pub restarts: u32,
     /// What the run's bits depend on besides its config and seed.
     pub provenance: Provenance,
 }
 
-/// The part of a run's `run.json` other commands read back (every version of the file has these).
+/// The part of a run's `run.json` other commands read back (every version of the file has these but
+/// `provenance`).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 pub struct RunRecord {
-    /// "complete", "failed", "interrupted", ….
-    pub status: String,
+    /// How it ended.
+    pub status: RunStatus,
     /// Stream steps made.
     pub steps: u64,
     /// Wall time of the run, seconds.
     pub wall_seconds: f64,
-    /// "in-process", "three-process" or "evaluate".
-    pub mode: String,
+    /// How it was made.
+    pub mode: RunMode,
+    /// The world it was made in; absent in runs from before world versions were recorded.
+    #[serde(default)]
+    pub provenance: Option<RecordedProvenance>,
+}
+
+/// The part of a saved [`Provenance`] that decides whether a run's numbers are still current.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct RecordedProvenance {
+    /// `sim_proc::tasks::world_version` of the run's task when it ran.
+    pub world: String,
 }
 
 impl RunRecord {
-    /// `<dir>/run.json`, if it is there and readable.
-    pub fn read(dir: &Path) -> Option<Self> {
-        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).ok()?).ok()
+    /// `<dir>/run.json`: none if there is none; an error naming the file if it does not parse.
+    pub fn read(dir: &Path) -> anyhow::Result<Option<Self>> {
+        let path = dir.join("run.json");
+        let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+        serde_json::from_str(&text).map(Some).with_context(|| format!("{}: unreadable run record", path.display()))
+    }
+
+    /// The world version the run was made in (runs from before versions were recorded were all made in
+    /// version 1 of their task's world).
+    pub fn world(&self, task: common::config::TaskName) -> String {
+        self.provenance.as_ref().map_or_else(|| format!("{}/1", task.name()), |p| p.world.clone())
+    }
+
+    /// Why a complete run of `task` is not current, if it was made in another version of its world.
+    pub fn stale_world(&self, task: common::config::TaskName) -> Option<String> {
+        let (made_in, now) = (self.world(task), sim_proc::tasks::world_version(task));
+        (made_in != now).then(|| format!("made in world {made_in}, the task's world is now {now}"))
     }
 }
 

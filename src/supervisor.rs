@@ -26,7 +26,7 @@ use common::records::StreamTiming;
 use common::wire::{EvalReport, Phase, Status};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::run_dir::{RunDir, RunSummary, last_success_rate};
+use crate::run_dir::{RunDir, RunMode, RunStatus, RunSummary, last_success_rate};
 
 use crate::process::{BUILD_ID, BUILD_ID_FLAG, Process};
 
@@ -406,9 +406,9 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
     // Whatever happened, no shared memory of this run stays behind.
     ns.remove_all()?;
     let status = match &result {
-        Ok(()) => "complete",
-        Err(e) if matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)) => "interrupted",
-        Err(_) => "failed",
+        Ok(()) => RunStatus::Complete,
+        Err(e) if matches!(e.downcast_ref::<RunFailure>(), Some(RunFailure::Interrupted)) => RunStatus::Interrupted,
+        Err(_) => RunStatus::Failed,
     };
     let timing = StreamTiming::read(&run.dir).filter(|_| result.is_ok());
     let wall_seconds = t0.elapsed().as_secs_f64();
@@ -424,12 +424,12 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         _ => steps.saturating_sub(first_step.unwrap_or(0)) as f64 / wall_seconds.max(1e-9),
     };
     let summary = RunSummary {
-        status: status.into(),
+        status,
         steps,
         wall_seconds,
         steps_per_second,
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
-        mode: "three-process".into(),
+        mode: RunMode::ThreeProcess,
         restarts,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };

@@ -45,7 +45,7 @@ use serde::de::{self, MapAccess, Visitor};
 
 use crate::evaluate;
 use crate::metrics::read_eval_csv;
-use crate::run_dir::{RunDir, RunRecord};
+use crate::run_dir::{RunDir, RunMode, RunRecord, RunStatus};
 use crate::supervisor::{self, Options, RunFailure};
 
 /// A sweep file could not be used.
@@ -367,42 +367,27 @@ pub fn run_state(job: &Job) -> RunState {
     if !dir.exists() {
         return RunState::Absent;
     }
-    let done = match std::fs::read_to_string(dir.join("run.json")) {
-        Err(_) => Err("no run.json".to_string()),
-        Ok(text) => match serde_json::from_str::<serde_json::Value>(&text) {
-            Err(e) => Err(format!("unreadable run.json: {e}")),
-            Ok(v) => {
-                let status = v["status"].as_str().unwrap_or("?").to_string();
-                let evaluate_only = v["mode"].as_str() == Some(evaluate::MODE);
-                if status != "complete" {
-                    Err(format!("status {status}"))
-                } else if evaluate_only != (job.kind == JobKind::Evaluate) {
-                    Err(format!("run.json mode {} is not this job's", v["mode"]))
-                } else {
-                    Ok(v["provenance"]["world"].as_str().map(str::to_string))
-                }
-            }
-        },
+    let record = match RunRecord::read(dir) {
+        Ok(Some(r)) => r,
+        Ok(None) => return RunState::Incomplete("no run.json".into()),
+        Err(e) => return RunState::Incomplete(format!("{e:#}")),
     };
-    let done = done.and_then(|made_in| {
-        let rows = read_eval_csv(&dir.join("eval.csv")).map_err(|e| e.to_string())?;
-        let steps: Vec<u64> = rows.iter().map(|r| r.step).collect();
-        let expected = job.expected_steps();
-        if steps == expected {
-            Ok(made_in)
-        } else {
-            Err(format!("eval.csv has {} of {} evaluations", steps.len(), expected.len()))
+    if record.status != RunStatus::Complete {
+        return RunState::Incomplete(format!("status {}", record.status));
+    }
+    if (record.mode == RunMode::Evaluate) != (job.kind == JobKind::Evaluate) {
+        return RunState::Incomplete(format!("run.json mode {} is not this job's", record.mode));
+    }
+    let expected = job.expected_steps();
+    match read_eval_csv(&dir.join("eval.csv")) {
+        Err(e) => return RunState::Incomplete(e.to_string()),
+        Ok(rows) if rows.iter().map(|r| r.step).ne(expected.iter().copied()) => {
+            return RunState::Incomplete(format!("eval.csv has {} of {} evaluations", rows.len(), expected.len()));
         }
-    });
-    let world = sim_proc::tasks::world_version(job.cfg.task.name);
-    let made_in = match done {
-        Ok(made_in) => made_in,
-        Err(why) => return RunState::Incomplete(why),
-    };
-    // Runs from before worlds were versioned were all made in version 1 of their task's world.
-    let made_in = made_in.unwrap_or_else(|| format!("{}/1", job.cfg.task.name.name()));
-    if made_in != world {
-        return RunState::Changed(format!("made in world {made_in}, the task's world is now {world}"));
+        Ok(_) => {}
+    }
+    if let Some(why) = record.stale_world(job.cfg.task.name) {
+        return RunState::Changed(why);
     }
     let now = job.cfg.to_toml();
     match std::fs::read_to_string(dir.join("config.toml")) {
@@ -724,7 +709,7 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
     let pending: Vec<usize> = (0..jobs.len()).filter(|&i| states[i] != RunState::Complete).collect();
     let mut known = Durations::default();
     for (j, _) in jobs.iter().zip(&states).filter(|(_, s)| **s == RunState::Complete) {
-        if let Some(r) = RunRecord::read(&j.dir) {
+        if let Ok(Some(r)) = RunRecord::read(&j.dir) {
             known.record(j, r.steps, r.wall_seconds);
         }
     }
@@ -988,7 +973,9 @@ mod tests {
         let mode = if job.kind == JobKind::Evaluate { "evaluate" } else { "three-process" };
         let provenance =
             if world.is_empty() { String::new() } else { format!(", \"provenance\": {{\"world\": \"{world}\"}}") };
-        let record = format!("{{\"status\": \"{status}\", \"mode\": \"{mode}\"{provenance}}}");
+        let record = format!(
+            "{{\"status\": \"{status}\", \"steps\": 30, \"wall_seconds\": 1.0, \"mode\": \"{mode}\"{provenance}}}"
+        );
         std::fs::write(job.dir.join("run.json"), record).unwrap();
         let mut csv = common::records::EVAL_HEADER.to_string() + "\n";
         for s in rows {
