@@ -219,8 +219,11 @@ pub struct RunRecord {
     pub status: RunStatus,
     /// Stream steps made.
     pub steps: u64,
-    /// Wall time of the run, seconds.
+    /// Wall time of the run's last command, seconds (a resumed run's earlier sessions are not in it).
     pub wall_seconds: f64,
+    /// Steps per second of the last command (for a resumed run, over the steps it made).
+    #[serde(default)]
+    pub steps_per_second: f64,
     /// How it was made.
     pub mode: RunMode,
     /// The world it was made in; absent in runs from before world versions were recorded.
@@ -241,6 +244,14 @@ impl RunRecord {
         let path = dir.join("run.json");
         let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
         serde_json::from_str(&text).map(Some).with_context(|| format!("{}: unreadable run record", path.display()))
+    }
+
+    /// Seconds per stream step, for planning: the slower of wall time over all steps and the last
+    /// command's rate (the first undercounts a resumed run, the second leaves out start-up).
+    pub fn seconds_per_step(&self) -> Option<f64> {
+        let over_all = (self.steps > 0).then(|| self.wall_seconds / self.steps as f64);
+        let rate = (self.steps_per_second > 0.0).then(|| 1.0 / self.steps_per_second);
+        over_all.into_iter().chain(rate).reduce(f64::max)
     }
 
     /// The world version the run was made in (runs from before versions were recorded were all made in
@@ -339,4 +350,28 @@ pub fn check_free_space(cfg: &RunConfig, dir: &Path) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_resumed_run_is_planned_at_the_rate_of_its_last_session() {
+        let rec = |wall_seconds, steps_per_second| RunRecord {
+            status: RunStatus::Complete,
+            steps: 2_000_000,
+            wall_seconds,
+            steps_per_second,
+            mode: RunMode::ThreeProcess,
+            provenance: None,
+        };
+        // Resumed at 1M: the last session made 1M steps in 1000 s.
+        assert_eq!(rec(1000.0, 1000.0).seconds_per_step(), Some(1e-3));
+        // One session: start-up makes the wall time the slower measure.
+        assert_eq!(rec(2200.0, 1000.0).seconds_per_step(), Some(1.1e-3));
+        // Records from before the rate was read back.
+        assert_eq!(rec(2000.0, 0.0).seconds_per_step(), Some(1e-3));
+        assert_eq!(rec(1.0, 0.0).world(common::config::TaskName::PushCube), "push-cube/1");
+    }
 }

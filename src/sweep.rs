@@ -710,7 +710,10 @@ pub fn run(jobs: &[Job], opts: &SweepOptions) -> anyhow::Result<SweepSummary> {
     let mut known = Durations::default();
     for (j, _) in jobs.iter().zip(&states).filter(|(_, s)| **s == RunState::Complete) {
         if let Ok(Some(r)) = RunRecord::read(&j.dir) {
-            known.record(j, r.steps, r.wall_seconds);
+            match (j.kind, r.seconds_per_step()) {
+                (JobKind::Learn, Some(per_step)) => known.record(j, 1, per_step),
+                _ => known.record(j, r.steps, r.wall_seconds),
+            }
         }
     }
     let durations = Mutex::new(known);
