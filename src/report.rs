@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anyhow::{Context, anyhow, bail};
-use common::config::RunConfig;
+use common::config::{Method, RunConfig};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -29,16 +29,16 @@ use crate::evaluate;
 use crate::metrics::{self, EvalRow, MeanStd, RunMetrics, Window};
 use crate::run_dir::{RunMode, RunStatus};
 
-/// Table 1's learning rows, in the paper's order: (method config name, label). Methods not listed
+/// Table 1's learning rows, in the paper's order: (method, label). Methods not listed
 /// follow them under their config name.
-pub const ROWS: [(&str, &str); 7] = [
-    ("adam", "Adam"),
-    ("obgd", "ObGD"),
-    ("adaptive-obgd", "AdaptiveObGD"),
-    ("adaptive-obgd+cbp", "AdaptiveObGD + CBP"),
-    ("adaptive-obgd+ln", "AdaptiveObGD + LN"),
-    ("ppo-no-warm-start", "Batch PPO (No Warm-Start)"),
-    ("ppo", "Batch PPO"),
+pub const ROWS: [(Method, &str); 7] = [
+    (Method::Adam, "Adam"),
+    (Method::ObGd, "ObGD"),
+    (Method::AdaptiveObGd, "AdaptiveObGD"),
+    (Method::AdaptiveObGdCbp, "AdaptiveObGD + CBP"),
+    (Method::AdaptiveObGdLn, "AdaptiveObGD + LN"),
+    (Method::PpoNoWarmStart, "Batch PPO (No Warm-Start)"),
+    (Method::Ppo, "Batch PPO"),
 ];
 
 /// Table 1's columns in the paper's order: (preset, label); other scenarios follow.
@@ -123,7 +123,7 @@ pub fn row_key(cfg: &RunConfig, evaluate_only: bool) -> RowKey {
         };
         return RowKey { rank, label: label.into(), evaluate_only };
     }
-    match ROWS.iter().position(|(n, _)| *n == name) {
+    match ROWS.iter().position(|(m, _)| *m == cfg.learner.method) {
         Some(i) => RowKey { rank: i, label: format!("{}{}", ROWS[i].1, variant(cfg)), evaluate_only },
         None => RowKey { rank: ROWS.len() + 10, label: name.into(), evaluate_only },
     }
