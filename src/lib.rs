@@ -12,6 +12,7 @@ pub mod pretrain;
 pub mod process;
 pub mod report;
 pub mod run_dir;
+pub mod slurm;
 pub mod soak;
 pub mod supervisor;
 pub mod sweep;

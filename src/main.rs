@@ -76,6 +76,35 @@ enum Cmd {
         /// to judge by are started.
         #[arg(long, value_name = "DURATION", value_parser = humantime::parse_duration)]
         stop_by: Option<std::time::Duration>,
+        /// Submit the runs that are not complete to Slurm, one array task per run (defaults from the
+        /// file's [slurm] table); with --dry-run, print the batch script instead.
+        #[arg(long, conflicts_with_all = ["status", "task", "jobs", "stop_by"])]
+        slurm: bool,
+        /// Slurm partition (--slurm).
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+        /// Slurm time limit per run, e.g. 4:00:00 (--slurm).
+        #[arg(long, requires = "slurm")]
+        time: Option<String>,
+        /// CPUs per run (--slurm; default 2: a run keeps about two cores busy).
+        #[arg(long, requires = "slurm")]
+        cpus_per_task: Option<u32>,
+        /// Runs of an array running at once (--slurm; default: as many as Slurm gives).
+        #[arg(long, requires = "slurm")]
+        max_running: Option<u32>,
+        /// One more sbatch option for the batch script (--slurm; repeatable), e.g. --sbatch-arg=--mem=4G.
+        #[arg(long, value_name = "OPTION", requires = "slurm", allow_hyphen_values = true)]
+        sbatch_arg: Vec<String>,
+        /// One line per run: complete, running (step, steps/s, ETA), pending, failed; from the run
+        /// directories and squeue.
+        #[arg(long, conflicts_with_all = ["task", "dry_run"])]
+        status: bool,
+        /// Run task INDEX of a submitted task list, one run (what the Slurm batch script runs).
+        #[arg(long, value_name = "INDEX", requires = "task_list")]
+        task: Option<usize>,
+        /// The task list of --task (written by --slurm into <out>/slurm/).
+        #[arg(long, value_name = "FILE", requires = "task")]
+        task_list: Option<PathBuf>,
     },
     /// Tables 1 and 2 (Markdown, CSV) and learning curves (PNG, SVG) of a sweep's runs.
     Report {
@@ -245,17 +274,65 @@ fn real_main(command: Cmd) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Cmd::Sweep { sweep: path, jobs, out, rerun_changed, dry_run, quiet, bin_dir, stop_by } => {
+        Cmd::Sweep {
+            sweep: path,
+            jobs,
+            out,
+            rerun_changed,
+            dry_run,
+            quiet,
+            bin_dir,
+            stop_by,
+            slurm,
+            partition,
+            time,
+            cpus_per_task,
+            max_running,
+            sbatch_arg,
+            status,
+            task,
+            task_list,
+        } => {
             let file = streamrl::sweep::SweepFile::load(&path)?;
             let out = file.out_dir(&path, out.as_deref());
             let jobs_list = streamrl::sweep::plan(&file, &path, &out)?;
-            let opts = streamrl::sweep::SweepOptions {
+            if status {
+                for line in streamrl::slurm::status(&path, &out, &jobs_list) {
+                    println!("{line}");
+                }
+                return Ok(());
+            }
+            if slurm {
+                let cli = streamrl::slurm::SlurmSettings {
+                    partition,
+                    time,
+                    cpus_per_task,
+                    max_running,
+                    sbatch_args: sbatch_arg,
+                };
+                let settings = file.slurm.clone().unwrap_or_default().overridden(&cli);
+                if let Err((field, message)) = settings.check() {
+                    anyhow::bail!("--{}: {message}", field.trim_start_matches("slurm.").replace('_', "-"));
+                }
+                let opts = streamrl::slurm::SubmitOptions { settings, rerun_changed, dry_run };
+                eprintln!("streamrl: sweep {} -> {} on Slurm", path.display(), out.display());
+                streamrl::slurm::submit(&path, &out, &jobs_list, &opts)?;
+                return Ok(());
+            }
+            let mut opts = streamrl::sweep::SweepOptions {
                 jobs: jobs.or(file.jobs).unwrap_or(1).max(1),
                 progress: !quiet,
                 rerun_changed,
                 dry_run,
                 bin_dir,
                 stop_by: stop_by.map(|d| std::time::Instant::now() + d),
+            };
+            let jobs_list = match (task, &task_list) {
+                (Some(i), Some(list)) => {
+                    opts.jobs = 1;
+                    vec![streamrl::slurm::task_job(list, i, &jobs_list)?.clone()]
+                }
+                _ => jobs_list,
             };
             eprintln!("streamrl: sweep {} -> {}", path.display(), out.display());
             streamrl::sweep::run(&jobs_list, &opts)?;

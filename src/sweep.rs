@@ -26,6 +26,12 @@
 //! evaluate = [                       # starting policies evaluated once, no learning
 //!     "configs/quadruped/{scenario}-adaptive-obgd.toml",
 //! ]
+//! [slurm]                            # defaults of `--slurm` (crate::slurm); every field optional
+//! partition = "cpu"
+//! time = "4:00:00"
+//! cpus_per_task = 2
+//! max_running = 10
+//! sbatch_args = ["--mem=4G"]
 //! ```
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -109,6 +115,9 @@ pub struct SweepFile {
     /// Configs whose starting policy is evaluated once, with no learning ([`evaluate`]).
     #[serde(default)]
     pub evaluate: Vec<Entry>,
+    /// Defaults of `streamrl sweep --slurm` ([`crate::slurm`]).
+    #[serde(default)]
+    pub slurm: Option<crate::slurm::SlurmSettings>,
 }
 
 fn default_seeds() -> Vec<u64> {
@@ -170,6 +179,9 @@ impl SweepFile {
         };
         if s.jobs == Some(0) {
             return Err(bad("jobs", "expected at least 1".into()));
+        }
+        if let Some(Err((field, message))) = s.slurm.as_ref().map(crate::slurm::SlurmSettings::check) {
+            return Err(bad(&field, message));
         }
         let per_scenario_out = s.out.as_ref().is_some_and(|o| o.to_string_lossy().contains("{scenario}"));
         if s.runs.is_empty() && s.evaluate.is_empty() {
@@ -959,6 +971,15 @@ mod tests {
         assert!(e.contains("`jobs`"), "{e}");
         let e = err("seeds = [1]\n");
         assert!(e.contains("at least one config"), "{e}");
+        let e = err("runs = [\"a.toml\"]\n[slurm]\ncpus = 2\n");
+        assert!(e.contains("bad.toml") && e.contains("cpus") && e.contains("cpus_per_task"), "{e}");
+        let e = err("runs = [\"a.toml\"]\n[slurm]\nmax_running = 0\n");
+        assert!(e.contains("`slurm.max_running`"), "{e}");
+        let e = err("runs = [\"a.toml\"]\n[slurm]\ntime = \"4h\"\n");
+        assert!(e.contains("`slurm.time`") && e.contains("\"4h\""), "{e}");
+        let ok =
+            SweepFile::from_toml("runs = [\"a.toml\"]\n[slurm]\npartition = \"cpu\"\ntime = \"1-0\"\n", Path::new("s"));
+        assert_eq!(ok.unwrap().slurm.unwrap().partition.as_deref(), Some("cpu"));
         let e = SweepFile::from_toml("runs = [\"/nonexistent/x.toml\"]\n", Path::new("s.toml"))
             .map(|s| plan(&s, Path::new("s.toml"), Path::new("o")).unwrap_err().to_string())
             .unwrap();

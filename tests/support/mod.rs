@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod slurm;
+
 /// The `streamrl` binary under test.
 pub fn streamrl() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_streamrl"))

@@ -1,0 +1,282 @@
+//! `streamrl sweep --slurm` against a real Slurm (a one-host cluster, tests/support/slurm.rs): a sweep of
+//! 2 configs × 2 seeds submitted as job arrays (split in two by `MaxArraySize = 3`), one task requeued by
+//! `scontrol requeue` and one stopped by the time-limit signal mid-run, both resuming from their
+//! checkpoints; `--status` followed throughout; the report's tables equal a local sweep's, byte for byte.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod support;
+use support::slurm::Cluster;
+use support::{deterministic_columns, scratch, streamrl};
+
+const STEPS: u64 = 6000;
+const EVERY: u64 = 1000;
+const METHODS: [&str; 2] = ["obgd", "adaptive-obgd"];
+
+fn write_config(dir: &Path, method: &str) {
+    let text = format!(
+        "experiment = \"sl-broken-leg-{method}\"\nseed = 0\nsteps = {STEPS}\n\n[task]\nname = \"quadruped-reach\"\n\n\
+         [scenario]\npreset = \"broken-leg\"\nstart = 3000\n\n[learner]\nmethod = \"{method}\"\n\n\
+         [eval]\nevery = {EVERY}\nepisodes = 2\n\n[checkpoint]\nevery = 500\n"
+    );
+    std::fs::write(dir.join(format!("broken-leg-{method}.toml")), text).unwrap();
+}
+
+/// `streamrl <args>` in `cwd` with the cluster's clients; (success, stdout, stderr).
+fn streamrl_in(cluster: &Cluster, cwd: &Path, args: &[&str]) -> (bool, String, String) {
+    let out = cluster.command(streamrl()).args(args).current_dir(cwd).output().expect("running streamrl");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn streamrl_ok(cluster: &Cluster, cwd: &Path, args: &[&str]) -> (String, String) {
+    let (ok, stdout, stderr) = streamrl_in(cluster, cwd, args);
+    assert!(ok, "streamrl {args:?} failed:\n{stderr}");
+    (stdout, stderr)
+}
+
+fn complete(run: &Path) -> bool {
+    std::fs::read_to_string(run.join("run.json")).is_ok_and(|t| t.contains("\"complete\""))
+}
+
+fn eval_rows(run: &Path) -> usize {
+    std::fs::read_to_string(run.join("eval.csv")).map_or(0, |t| t.lines().count().saturating_sub(1))
+}
+
+/// The Slurm state of one array task (empty once it left the queue).
+fn task_state(cluster: &Cluster, id: &str) -> String {
+    let out = cluster.command("squeue").args(["--noheader", "--array", "--format=%i %T %r"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    text.lines().find(|l| l.split_whitespace().next() == Some(id)).unwrap_or_default().to_string()
+}
+
+/// A requeued task waits out Slurm's requeue delay (BeginTime, two minutes) unless told to start now.
+fn start_now(cluster: &Cluster, id: &str) {
+    let t0 = Instant::now();
+    loop {
+        let state = task_state(cluster, id);
+        if state.contains("PENDING") && state.contains("BeginTime") {
+            cluster.run("scontrol", &["update", &format!("JobId={id}"), "StartTime=now"]);
+            return;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "{id} was not requeued: {state:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_sweep() {
+    let dir = scratch("slurm");
+    // MaxArraySize 3: the four runs go out as two arrays.
+    let cluster = Cluster::start(&dir.join("cluster"), "MaxArraySize=3\nKillWait=30\n");
+    for m in METHODS {
+        write_config(&dir, m);
+    }
+    let d = dir.display();
+    std::fs::write(
+        dir.join("tiny.toml"),
+        format!(
+            "seeds = [0, 1]\nscenarios = [\"broken-leg\"]\n\
+             runs = [\"{d}/{{scenario}}-obgd.toml\", \"{d}/{{scenario}}-adaptive-obgd.toml\"]\n\
+             [slurm]\ncpus_per_task = 1\nmax_running = 2\n"
+        ),
+    )
+    .unwrap();
+    let (local, remote) = (dir.join("local"), dir.join("cluster-out"));
+    let runs: Vec<PathBuf> =
+        [0, 1].iter().flat_map(|s| METHODS.map(|m| format!("sl-broken-leg-{m}/{s}"))).map(PathBuf::from).collect();
+
+    // The same sweep on this machine, the reference.
+    let t0 = Instant::now();
+    streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "local", "--jobs", "2", "--quiet"]);
+    eprintln!("local sweep: {:.1}s", t0.elapsed().as_secs_f64());
+
+    // A dry run prints the batch script and submits nothing.
+    let (script, _) =
+        streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--slurm", "--dry-run"]);
+    assert!(script.starts_with("#!/bin/bash\n") && script.contains("#SBATCH --cpus-per-task=1\n"), "{script}");
+    assert!(!remote.join("slurm").exists(), "a dry run wrote {}", remote.join("slurm").display());
+    assert!(cluster.run("squeue", &["--noheader"]).is_empty(), "a dry run submitted");
+
+    // Errors that name their cause: Slurm's own message for a rejected submission; an out directory
+    // that cannot be created (a file where a directory should be: root may write anywhere else).
+    let (ok, _, err) =
+        streamrl_in(&cluster, &dir, &["sweep", "tiny.toml", "--out", "rejected", "--slurm", "--partition", "nosuch"]);
+    assert!(!ok && err.contains("sbatch rejected the submission of") && err.contains("invalid partition"), "{err}");
+    std::fs::write(dir.join("a-file"), "").unwrap();
+    let (ok, _, err) = streamrl_in(&cluster, &dir, &["sweep", "tiny.toml", "--out", "a-file/out", "--slurm"]);
+    assert!(!ok && err.contains("out directory a-file/out is not writable"), "{err}");
+    assert!(cluster.run("squeue", &["--noheader"]).is_empty(), "a failed submission left jobs");
+
+    let t0 = Instant::now();
+    let (_, err) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--slurm"]);
+    let arrays: Vec<String> =
+        err.lines().filter_map(|l| l.split("as Slurm job array ").nth(1)).map(|id| id.trim().to_string()).collect();
+    assert_eq!(arrays.len(), 2, "MaxArraySize 3 splits four runs in two arrays:\n{err}");
+    assert!(err.contains("tasks 0..2 as Slurm job array") && err.contains("tasks 3..3 as Slurm job array"), "{err}");
+    let written: Vec<PathBuf> = std::fs::read_dir(remote.join("slurm")).unwrap().map(|e| e.unwrap().path()).collect();
+    let script_path = written.iter().find(|p| p.extension().is_some_and(|e| e == "sh")).expect("the batch script");
+    let submitted = std::fs::read_to_string(script_path).unwrap();
+    assert!(submitted.contains("#SBATCH --cpus-per-task=1\n#SBATCH --requeue\n"), "{submitted}");
+    let tasks = std::fs::read_to_string(script_path.with_extension("tasks")).unwrap();
+    let listed: Vec<PathBuf> = runs.iter().map(|r| PathBuf::from("cluster-out").join(r)).collect();
+    assert_eq!(tasks.lines().map(PathBuf::from).collect::<Vec<_>>(), listed, "the task list, in plan order");
+    let (a, b) = (&arrays[0], &arrays[1]);
+
+    // Follow the sweep with --status; requeue task 0 and send task 1 the time-limit signal mid-run.
+    let (requeued, signalled) = (remote.join(&runs[0]), remote.join(&runs[1]));
+    let (mut did_requeue, mut did_signal) = (false, false);
+    let mut seen: BTreeSet<&str> = BTreeSet::new();
+    loop {
+        // Run directories only move forward: what was complete before --status must be complete in
+        // it, and what it calls complete must be complete after it.
+        let before: Vec<bool> = runs.iter().map(|r| complete(&remote.join(r))).collect();
+        let (stdout, _) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--status"]);
+        let lines: Vec<&str> = stdout.lines().collect();
+        assert_eq!(lines.len(), 5, "a summary and one line per run:\n{stdout}");
+        for ((run, line), was_complete) in runs.iter().zip(&lines[1..]).zip(before) {
+            let label = run.to_str().unwrap();
+            assert!(line.starts_with(label), "runs in plan order: {line:?}");
+            let state = line[label.len()..].trim_start();
+            let path = remote.join(run);
+            assert!(!was_complete || state == "complete", "{line}");
+            if state == "complete" {
+                assert!(complete(&path), "{line}");
+                seen.insert("complete");
+            } else if let Some(rest) = state.strip_prefix("running at step ") {
+                let step: u64 = rest.split_whitespace().next().unwrap().parse().unwrap();
+                assert!(step <= STEPS && step.is_multiple_of(EVERY), "an evaluation's step: {line}");
+                assert!(state.contains(&format!("of {STEPS}, ")) && state.contains(" on "), "{line}");
+                // A rate once the attempt has evaluated something of its own.
+                if state.contains(" steps/s, eta ") {
+                    seen.insert("running");
+                } else {
+                    assert!(state.contains("steps/s after its next evaluation"), "{line}");
+                }
+            } else if state.starts_with("running") {
+                assert!(state.contains("(slurm job "), "{line}");
+            } else if state.starts_with("pending ") {
+                assert!(state.contains("(slurm job "), "{line}");
+                if label == runs[3].to_str().unwrap() && state.starts_with("pending (Dependency)") {
+                    // The second array waits for the first, so that max_running holds overall.
+                    assert!(state.ends_with(&format!("(slurm job {b}_0)")), "{line}");
+                    seen.insert("pending");
+                }
+                if did_requeue && path == requeued && state.contains("resumes from step") {
+                    seen.insert("pending requeued");
+                }
+            } else {
+                panic!("unexpected status {line:?}:\n{stdout}");
+            }
+        }
+        if !did_requeue
+            && common::resume::newest_valid(&requeued).step.is_some_and(|k| k >= 2000)
+            && !complete(&requeued)
+        {
+            // A requeue (as a preemption would): every process of the job gets SIGTERM at once.
+            cluster.run("scontrol", &["requeue", &format!("{a}_0")]);
+            eprintln!("{:.1}s: requeued {a}_0", t0.elapsed().as_secs_f64());
+            start_now(&cluster, &format!("{a}_0"));
+            eprintln!("{:.1}s: started {a}_0 again", t0.elapsed().as_secs_f64());
+            did_requeue = true;
+        }
+        if !did_signal && eval_rows(&signalled) >= 3 && !complete(&signalled) {
+            // What `--signal=B:USR1@…` sends before the time limit: the batch shell alone.
+            cluster.run("scancel", &["--batch", "--signal=USR1", &format!("{a}_1")]);
+            eprintln!("{:.1}s: sent USR1 to {a}_1", t0.elapsed().as_secs_f64());
+            start_now(&cluster, &format!("{a}_1"));
+            eprintln!("{:.1}s: started {a}_1 again", t0.elapsed().as_secs_f64());
+            did_signal = true;
+        }
+        if runs.iter().all(|r| complete(&remote.join(r))) && task_state(&cluster, &format!("{b}_0")).is_empty() {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(600),
+            "the Slurm sweep did not finish:\n{stdout}\n{}",
+            cluster.logs()
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    eprintln!("slurm sweep: {:.1}s", t0.elapsed().as_secs_f64());
+    assert!(did_requeue && did_signal, "a run finished before it could be interrupted; raise STEPS");
+    for s in ["pending", "running", "complete"] {
+        assert!(seen.contains(s), "--status never showed a {s} run (saw {seen:?})");
+    }
+    let (stdout, _) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--status"]);
+    assert!(stdout.starts_with("4 runs: 4 complete\n"), "{stdout}");
+
+    // Both interrupted runs resumed from a checkpoint (not from scratch); the signalled one from the
+    // checkpoint of its clean shutdown.
+    let attempts = |run: &Path| {
+        let log = std::fs::read_to_string(run.join("logs/learner-proc.log")).unwrap();
+        log.lines().filter(|l| l.starts_with("==== streamrl: attempt")).map(str::to_string).collect::<Vec<_>>()
+    };
+    let resumed = attempts(&requeued);
+    assert!(resumed.len() == 2 && resumed[1].contains("resuming at step "), "{resumed:?}");
+    let log = std::fs::read_to_string(signalled.join("logs/learner-proc.log")).unwrap();
+    let clean: u64 = log
+        .split("clean shutdown at update ")
+        .nth(1)
+        .and_then(|r| r.split(';').next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no clean shutdown in {}:\n{log}", signalled.display()));
+    let resumed = attempts(&signalled);
+    assert!(resumed.len() == 2 && resumed[1].contains(&format!("resuming at step {clean},")), "{resumed:?}");
+    let outs: String = std::fs::read_dir(remote.join("slurm"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(&format!("-{a}_1.out")))
+        .map(|p| std::fs::read_to_string(p).unwrap())
+        .collect();
+    assert!(outs.contains("stopped before the time limit; requeueing") && outs.contains("restart 1"), "{outs}");
+
+    // Every run, interrupted or not, has the local run's evaluations; the reports are the same.
+    for r in &runs {
+        assert_eq!(
+            deterministic_columns(&remote.join(r).join("eval.csv")),
+            deterministic_columns(&local.join(r).join("eval.csv")),
+            "{}",
+            r.display()
+        );
+    }
+    for (out, report) in [("local", "report-local"), ("cluster-out", "report-cluster")] {
+        let (_, err) = streamrl_ok(&cluster, &dir, &["report", out, "--out", report]);
+        assert!(err.contains("report of 4 runs") && !err.contains("left out"), "{err}");
+    }
+    for f in ["table1.md", "table1.csv", "table2.md", "table2.csv"] {
+        let read = |d: &str| std::fs::read(dir.join(d).join(f)).unwrap_or_else(|e| panic!("{d}/{f}: {e}"));
+        assert_eq!(read("report-cluster"), read("report-local"), "{f} differs");
+    }
+
+    // Resubmitting a complete sweep submits nothing.
+    let (_, err) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--slurm"]);
+    assert!(err.contains("4 complete (skipped), 0 to submit") && !err.contains("as Slurm job array"), "{err}");
+    drop(cluster);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn without_sbatch_on_path_the_submission_says_so() {
+    let dir = scratch("slurm-no-sbatch");
+    write_config(&dir, "obgd");
+    std::fs::write(dir.join("s.toml"), format!("seeds = [0]\nruns = [\"{}/broken-leg-obgd.toml\"]\n", dir.display()))
+        .unwrap();
+    let out = Command::new(streamrl())
+        .args(["sweep", "s.toml", "--out", "r", "--slurm"])
+        .current_dir(&dir)
+        .env("PATH", "/nonexistent")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("`sbatch` not found on PATH (/nonexistent)") && err.contains("slurm-client"), "{err}");
+    assert!(!dir.join("r/slurm").exists(), "nothing is written without a Slurm to submit to");
+    let _ = std::fs::remove_dir_all(&dir);
+}
