@@ -408,20 +408,33 @@ pub fn submit(
     if !changed.is_empty() && !opts.rerun_changed && !opts.dry_run {
         return Err(SlurmError::Changed(changed).into());
     }
+    if !opts.dry_run {
+        // The first thing a machine without Slurm lacks, named before anything is written.
+        slurm_ok("sbatch", &["--version"])?;
+    }
+    let stem = sweep_path.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+    let dir = slurm_dir(out);
+    // A run whose task of an earlier submission is still queued or running is left to it: a second
+    // task would find it locked, or run it again.
+    let earlier = submissions(&stem, &dir);
+    let queued = match queue() {
+        Ok(q) => q,
+        Err(_) if earlier.is_empty() || opts.dry_run => BTreeMap::new(),
+        Err(e) => return Err(e.into()),
+    };
+    let in_queue = |j: &Job| earlier.get(&j.dir).is_some_and(|s| queued.contains_key(&s.slurm_id));
+    let complete = states.iter().filter(|s| **s == RunState::Complete).count();
     let pending: Vec<&Job> =
-        jobs.iter().zip(&states).filter(|(_, s)| **s != RunState::Complete).map(|(j, _)| j).collect();
+        jobs.iter().zip(&states).filter(|(j, s)| **s != RunState::Complete && !in_queue(j)).map(|(j, _)| j).collect();
     eprintln!(
-        "streamrl sweep: {} runs, {} complete (skipped), {} to submit",
+        "streamrl sweep: {} runs, {complete} complete (skipped), {} queued or running (left to their tasks), {} to \
+         submit",
         jobs.len(),
-        jobs.len() - pending.len(),
+        jobs.len() - complete - pending.len(),
         pending.len()
     );
     if pending.is_empty() {
         return Ok(Vec::new());
-    }
-    if !opts.dry_run {
-        // The first thing a machine without Slurm lacks, named before anything is written.
-        slurm_ok("sbatch", &["--version"])?;
     }
     // Fail here, not in every task: the starting checkpoints must exist.
     for j in &pending {
@@ -436,8 +449,6 @@ pub fn submit(
         Err(e) => return Err(e.into()),
     };
     let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let stem = sweep_path.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
-    let dir = slurm_dir(out);
     let base = dir.join(format!("{stem}-{stamp}"));
     let cwd = std::env::current_dir().context("the current directory")?;
     let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };

@@ -128,6 +128,9 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
     let listed: Vec<PathBuf> = runs.iter().map(|r| PathBuf::from("cluster-out").join(r)).collect();
     assert_eq!(tasks.lines().map(PathBuf::from).collect::<Vec<_>>(), listed, "the task list, in plan order");
     let (a, b) = (&arrays[0], &arrays[1]);
+    // Submitting again at once leaves every run to its queued (or running, or complete) task.
+    let (_, again) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--slurm"]);
+    assert!(again.contains(", 0 to submit") && !again.contains("as Slurm job array"), "{again}");
 
     // Follow the sweep with --status; requeue task 0 and send task 1 the time-limit signal mid-run.
     let (requeued, signalled) = (remote.join(&runs[0]), remote.join(&runs[1]));
@@ -256,7 +259,11 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
 
     // Resubmitting a complete sweep submits nothing.
     let (_, err) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--slurm"]);
-    assert!(err.contains("4 complete (skipped), 0 to submit") && !err.contains("as Slurm job array"), "{err}");
+    assert!(
+        err.contains("4 complete (skipped), 0 queued or running (left to their tasks), 0 to submit")
+            && !err.contains("as Slurm job array"),
+        "{err}"
+    );
     drop(cluster);
     let _ = std::fs::remove_dir_all(&dir);
 }
