@@ -448,7 +448,10 @@ pub fn submit(
         }
         Err(e) => return Err(e.into()),
     };
-    let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let mut stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    while with_suffix(&dir.join(format!("{stem}-{stamp}")), "tasks").exists() {
+        stamp += 1; // a second submission within the same second
+    }
     let base = dir.join(format!("{stem}-{stamp}"));
     let cwd = std::env::current_dir().context("the current directory")?;
     let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
@@ -457,7 +460,7 @@ pub fn submit(
         cwd: cwd.clone(),
         sweep: sweep_path.to_path_buf(),
         out: out.to_path_buf(),
-        tasks: base.with_extension("tasks"),
+        tasks: with_suffix(&base, "tasks"),
         output: abs(&dir.join(format!("{stem}-{stamp}-%A_%a.out"))),
         name: format!("streamrl-{stem}"),
         rerun_changed: opts.rerun_changed,
@@ -467,7 +470,7 @@ pub fn submit(
     let text = batch_script(&script);
     let arrays = split_arrays(pending.len(), max);
     let list: String = pending.iter().map(|j| format!("{}\n", j.dir.display())).collect();
-    let script_path = base.with_extension("sh");
+    let script_path = with_suffix(&base, "sh");
     if opts.dry_run {
         print!("{text}");
         eprintln!("streamrl sweep: dry run; would write {} and {}:", script_path.display(), script.tasks.display());
@@ -525,7 +528,7 @@ pub fn submit(
         }
         let _ = writeln!(record, "{id} {first} {count}");
         // Written after every array, so that --status knows the ones submitted before a rejection.
-        let jobs_path = base.with_extension("jobs");
+        let jobs_path = with_suffix(&base, "jobs");
         writable(&jobs_path, std::fs::write(&jobs_path, &record))?;
         eprintln!("streamrl sweep: submitted tasks {first}..{} as Slurm job array {id}", first + count - 1);
         submitted.push(SubmittedArray { job_id: id, first, count });
@@ -536,6 +539,14 @@ pub fn submit(
         sweep_path.display()
     );
     Ok(submitted)
+}
+
+/// `base` + `.` + `suffix` (not [`Path::with_extension`]: a sweep's name may contain dots).
+fn with_suffix(base: &Path, suffix: &str) -> PathBuf {
+    let mut s = base.as_os_str().to_owned();
+    s.push(".");
+    s.push(suffix);
+    s.into()
 }
 
 /// `--array=0-{count − 1}`, `%N` with a limit.
@@ -575,16 +586,15 @@ fn submissions(stem: &str, dir: &Path) -> BTreeMap<PathBuf, Submitted> {
             let p = e.ok()?.path();
             let name = p.file_name()?.to_str()?.strip_suffix(".jobs")?.to_string();
             let stamp = name.strip_prefix(stem)?.strip_prefix('-')?.parse().ok()?;
-            Some((stamp, p.with_extension("")))
+            Some((stamp, dir.join(name)))
         })
         .collect();
     bases.sort();
     let mut runs = BTreeMap::new();
     for (_, base) in bases {
-        let (Ok(tasks), Ok(jobs)) = (
-            std::fs::read_to_string(base.with_extension("tasks")),
-            std::fs::read_to_string(base.with_extension("jobs")),
-        ) else {
+        let (Ok(tasks), Ok(jobs)) =
+            (std::fs::read_to_string(with_suffix(&base, "tasks")), std::fs::read_to_string(with_suffix(&base, "jobs")))
+        else {
             continue;
         };
         let tasks: Vec<&str> = tasks.lines().collect();
@@ -755,6 +765,35 @@ mod tests {
         assert_eq!(sweep_root(Path::new("runs/t1")), Path::new("runs/t1"));
         assert_eq!(sweep_root(Path::new("{scenario}")), Path::new("."));
         assert_eq!(slurm_dir(Path::new("/abs/r")), Path::new("/abs/r/slurm"));
+    }
+
+    #[test]
+    fn tasks_are_found_by_their_list_and_the_newest_submission_wins() {
+        let dir = std::env::temp_dir().join(format!("streamrl-slurm-list-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // Two submissions of sweep "t.v2" (a dot in its name), the second resubmitting run b.
+        std::fs::write(dir.join("t.v2-100.tasks"), "r/a/0\nr/b/0\nr/c/0\n").unwrap();
+        std::fs::write(dir.join("t.v2-100.jobs"), "# header\n7 0 2\n8 2 1\n").unwrap();
+        std::fs::write(dir.join("t.v2-200.tasks"), "r/b/0\n").unwrap();
+        std::fs::write(dir.join("t.v2-200.jobs"), "9 0 1\n").unwrap();
+        std::fs::write(dir.join("other-300.jobs"), "10 0 1\n").unwrap();
+        let s = submissions("t.v2", &dir);
+        let ids: Vec<(&str, &str)> = s.iter().map(|(k, v)| (k.to_str().unwrap(), v.slurm_id.as_str())).collect();
+        assert_eq!(ids, [("r/a/0", "7_0"), ("r/b/0", "9_0"), ("r/c/0", "8_0")]);
+        assert_eq!(s[Path::new("r/c/0")].output, dir.join("t.v2-100-8_0.out"));
+
+        let text = "experiment = \"a\"\nsteps = 10\n[task]\nname = \"quadruped-reach\"\n[learner]\nmethod = \"obgd\"\n";
+        let cfg = common::config::RunConfig::from_toml(text, Path::new("a.toml")).unwrap();
+        let job = |d: &str| Job { kind: JobKind::Learn, source: "a.toml".into(), cfg: cfg.clone(), dir: d.into() };
+        let jobs = [job("r/c/0"), job("r/a/0")];
+        let list = dir.join("t.v2-100.tasks");
+        assert_eq!(task_job(&list, 0, &jobs).unwrap().dir, Path::new("r/a/0"), "by the list, not the plan's order");
+        let e = task_job(&list, 1, &jobs).unwrap_err().to_string();
+        assert!(e.contains("task 1 is r/b/0") && e.contains("no longer plans"), "{e}");
+        let e = task_job(&list, 3, &jobs).unwrap_err().to_string();
+        assert!(e.contains("no task 3: the list has 3 tasks"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

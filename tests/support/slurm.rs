@@ -196,7 +196,7 @@ impl Cluster {
 impl Drop for Cluster {
     fn drop(&mut self) {
         // Jobs first, so that no run outlives the test; then the daemons, by the pids started here.
-        let _ = self.command("scancel").arg("--full").arg(format!("--user={}", whoami())).output();
+        let _ = self.command("scancel").arg(format!("--user={}", whoami())).output();
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(40) {
             let out = self.command("squeue").args(["--noheader", "--format=%i"]).output();
