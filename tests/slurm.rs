@@ -109,6 +109,8 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
     let (ok, _, err) =
         streamrl_in(&cluster, &dir, &["sweep", "tiny.toml", "--out", "rejected", "--slurm", "--partition", "nosuch"]);
     assert!(!ok && err.contains("sbatch rejected the submission of") && err.contains("invalid partition"), "{err}");
+    let (status, _) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "rejected", "--status"]);
+    assert!(status.starts_with("4 runs: 4 not submitted\n"), "{status}");
     std::fs::write(dir.join("a-file"), "").unwrap();
     let (ok, _, err) = streamrl_in(&cluster, &dir, &["sweep", "tiny.toml", "--out", "a-file/out", "--slurm"]);
     assert!(!ok && err.contains("out directory a-file/out is not writable"), "{err}");
