@@ -45,7 +45,7 @@ pub fn evaluation_config(cfg: &RunConfig) -> RunConfig {
 /// The actor parameters to evaluate: the checkpoint's, or the fresh actor of the config's seed (drawn
 /// exactly as the learner draws it: `Role::Init` stream 0).
 pub fn starting_actor(cfg: &RunConfig) -> anyhow::Result<Vec<f32>> {
-    let (obs, act) = cfg.task.name.dims();
+    let (obs, act) = cfg.task.dims();
     let arch = cfg.arch(obs, act);
     let l = &cfg.learner;
     Ok(match &l.pretrained {

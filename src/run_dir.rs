@@ -30,7 +30,7 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
     if path.is_dir() {
         bail!("learner.pretrained: {} is a directory, expected a safetensors checkpoint file", path.display());
     }
-    let (obs, act) = cfg.task.name.dims();
+    let (obs, act) = cfg.task.dims();
     let arch = cfg.arch(obs, act);
     let ck = common::nn::load_checkpoint(path, &arch).map_err(|e| {
         anyhow::anyhow!(
@@ -241,7 +241,7 @@ pub fn last_success_rate(eval_csv: &Path) -> Option<f32> {
 /// learner's part holds weights, traces and moments, ≈ 20 bytes per parameter; `keep + 1` of each
 /// part), its final and interrupted weights, `episodes.csv` (≈ 0.3 bytes per step) and the small files.
 pub fn bytes_needed(cfg: &RunConfig) -> u64 {
-    let (obs, act) = cfg.task.name.dims();
+    let (obs, act) = cfg.task.dims();
     let arch = cfg.arch(obs, act);
     let params = (arch.actor_param_count() + arch.critic_param_count()) as u64;
     let small = 256 * 1024;

@@ -188,7 +188,8 @@ impl Launcher {
 }
 
 struct Proc {
-    process: Process,
+    /// `None`: an external world (it has no liveness slot; its caller's shows when it hangs).
+    process: Option<Process>,
     name: &'static str,
     child: Child,
     log: PathBuf,
@@ -480,8 +481,7 @@ fn supervise(
     // Created before the processes start, so none can miss it; reset for every attempt.
     let liveness = Liveness::create(ns).with_context(|| format!("creating {}", Liveness::path(ns).display()))?;
     let mut procs = Vec::new();
-    for p in Process::START_ORDER {
-        let name = p.name();
+    let open_log = |name: &str| -> anyhow::Result<(PathBuf, std::fs::File)> {
         let log = run.dir.join("logs").join(format!("{name}.log"));
         // Appended, one marker per attempt, so that the lines of a process that died stay readable
         // after a restart or `--resume`.
@@ -494,6 +494,14 @@ fn supervise(
         let start = resume_step.map_or("from the beginning".to_string(), |k| format!("resuming at step {k}"));
         writeln!(file, "==== streamrl: attempt {attempt}, {start}, unix time {since} ====")
             .with_context(|| format!("writing {}", log.display()))?;
+        Ok((log, file))
+    };
+    if run.cfg.task.name == common::config::TaskName::External {
+        start_worlds(run, ns, stop, &open_log, &mut procs)?;
+    }
+    for p in Process::START_ORDER {
+        let name = p.name();
+        let (log, file) = open_log(name)?;
         let mut cmd = launcher.command(p);
         cmd.arg("--run-dir").arg(&run.dir).arg("--namespace").arg(&ns.id);
         if let Some(k) = resume_step {
@@ -510,7 +518,7 @@ fn supervise(
                 return Err(e).with_context(|| format!("starting {name}"));
             }
         };
-        procs.push(Proc { process: p, name, child, log, exit: None });
+        procs.push(Proc { process: Some(p), name, child, log, exit: None });
     }
     let stall_after = Duration::from_secs_f64(run.cfg.supervisor.stall_timeout);
     let mut moved: Vec<(u64, Instant)> = procs.iter().map(|_| (0, Instant::now())).collect();
@@ -532,24 +540,37 @@ fn supervise(
         }
         if !stall_after.is_zero() {
             for (i, p) in procs.iter().enumerate().filter(|(_, p)| p.exit.is_none()) {
-                let beat = liveness.read(p.process.slot());
+                let Some(process) = p.process else { continue };
+                let beat = liveness.read(process.slot());
                 // Before its first beat a process loads its config and builds its world or networks,
                 // which on a loaded machine can take longer than a stall deadline meant for steps.
                 let deadline = if beat.beats == 0 { stall_after.max(STARTUP_ALLOWANCE) } else { stall_after };
                 if beat.beats != moved[i].0 {
                     moved[i] = (beat.beats, Instant::now());
                 } else if moved[i].1.elapsed() > deadline {
-                    // A stopped process handles no SIGTERM: kill it, then stop the others cleanly.
+                    // A stopped process handles no SIGTERM: kill it, then stop the others cleanly. A
+                    // process waiting for its external world stands still because the world does: the
+                    // world is the one named and killed.
                     let seconds = moved[i].1.elapsed().as_secs_f64();
+                    let world = (beat.activity == common::liveness::Activity::WaitingForWorld)
+                        .then(|| if process == Process::Eval { EVAL_WORLD } else { TRAIN_WORLD })
+                        .and_then(|w| procs.iter().position(|q| q.name == w));
+                    let i = world.unwrap_or(i);
+                    let p = &procs[i];
                     signal(p, libc::SIGKILL);
                     stop_all(&mut procs, Duration::from_secs(3));
                     progress.finish();
                     let p = &procs[i];
-                    tracing::error!("{} stalled while {} at step {}", p.name, beat.activity.describe(), beat.step);
+                    let doing = match world {
+                        Some(_) if process == Process::Eval => "answering eval-proc's request",
+                        Some(_) => "answering sim-proc's request",
+                        None => beat.activity.describe(),
+                    };
+                    tracing::error!("{} stalled while {doing} at step {}", p.name, beat.step);
                     return Err(RunFailure::Stalled {
                         name: p.name,
                         seconds,
-                        doing: beat.activity.describe(),
+                        doing,
                         step: beat.step,
                         log: p.log.display().to_string(),
                         tail: tail(&p.log, 8),
@@ -598,6 +619,148 @@ fn supervise(
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Process names of an external task's worlds (their logs are `logs/<name>.log`).
+pub const TRAIN_WORLD: &str = "train-world";
+/// See [`TRAIN_WORLD`].
+pub const EVAL_WORLD: &str = "eval-world";
+
+/// Start an external task's two world processes (`task.command`, once per role) and shake hands with
+/// each: its protocol version, and its sizes against the learner's network (`task.obs_dim`,
+/// `task.act_dim`; unset, the world's sizes are written into the run's `config.toml` for the
+/// processes to read). A world that dies, or does not answer within the start-up allowance, is named.
+fn start_worlds(
+    run: &RunDir,
+    ns: &Namespace,
+    stop: &std::sync::atomic::AtomicBool,
+    open_log: &dyn Fn(&str) -> anyhow::Result<(PathBuf, std::fs::File)>,
+    procs: &mut Vec<Proc>,
+) -> anyhow::Result<()> {
+    use common::config::WaitMode;
+    use sim_proc::external::{ExternalWorld, STARTUP_TIMEOUT};
+    let task = &run.cfg.task;
+    let spin_us = match run.cfg.pipeline.wait {
+        WaitMode::Block => 0,
+        _ => run.cfg.pipeline.spin_us,
+    };
+    for (role, name) in [("train", TRAIN_WORLD), ("eval", EVAL_WORLD)] {
+        let (log, file) = open_log(name)?;
+        let mut cmd = Command::new(&task.command[0]);
+        cmd.args(&task.command[1..])
+            .env("STREAMRL_WORLD", role)
+            .env("STREAMRL_NAMESPACE", &ns.id)
+            .env("STREAMRL_IOX_ROOT", ns.root_dir())
+            .env("STREAMRL_SPIN_US", spin_us.to_string())
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file)
+            .process_group(0);
+        let child = match cmd.spawn() {
+            Ok(c) => c,
+            Err(e) => {
+                stop_all(procs, Duration::from_secs(3));
+                return Err(e).with_context(|| format!("starting the {role} world: task.command {:?}", task.command));
+            }
+        };
+        procs.push(Proc { process: None, name, child, log, exit: None });
+    }
+    let waiter = ipc::Waiter::new(WaitMode::Block, 0);
+    let mut infos = Vec::new();
+    for (k, role) in ["train", "eval"].into_iter().enumerate() {
+        let i = procs.len() - 2 + k;
+        let mut link = ExternalWorld::open(
+            ns,
+            role,
+            waiter,
+            std::sync::Arc::new(Default::default()),
+            common::liveness::Activity::Starting,
+        )?;
+        let t0 = Instant::now();
+        let mut hello_sent = false;
+        let info = loop {
+            if stop.load(Ordering::Relaxed) {
+                stop_all(procs, Duration::from_secs(3));
+                return Err(RunFailure::Interrupted.into());
+            }
+            if let Some(s) = procs[i].child.try_wait()? {
+                procs[i].exit = Some(s);
+                stop_all(procs, Duration::from_secs(3));
+                let p = &procs[i];
+                return Err(RunFailure::ChildDied {
+                    name: p.name,
+                    status: format!("{} before its handshake", describe(s)),
+                    code: s.code(),
+                    log: p.log.display().to_string(),
+                    tail: tail(&p.log, 12),
+                }
+                .into());
+            }
+            if t0.elapsed() > STARTUP_TIMEOUT {
+                stop_all(procs, Duration::from_secs(3));
+                let p = &procs[i];
+                bail!(
+                    "{} did not answer its handshake within {STARTUP_TIMEOUT:?} (task.command {:?}). Last lines of {}:\n{}",
+                    p.name,
+                    task.command,
+                    p.log.display(),
+                    tail(&p.log, 12)
+                );
+            }
+            if !hello_sent && link.subscribed() {
+                link.send_hello()?;
+                hello_sent = true;
+            }
+            if hello_sent
+                && let Some(info) = link.try_info().inspect_err(|_| stop_all(procs, Duration::from_secs(3)))?
+            {
+                break info;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        drop(link);
+        infos.push(info);
+    }
+    let (train, eval) = (&infos[0], &infos[1]);
+    if (train.obs_dim, train.act_dim) != (eval.obs_dim, eval.act_dim) {
+        stop_all(procs, Duration::from_secs(3));
+        bail!(
+            "the train world ({}) has obs {}, act {}, but the eval world ({}) has obs {}, act {}",
+            train.name(),
+            train.obs_dim,
+            train.act_dim,
+            eval.name(),
+            eval.obs_dim,
+            eval.act_dim
+        );
+    }
+    let world = (train.obs_dim as usize, train.act_dim as usize);
+    let declared = (task.obs_dim.unwrap_or(world.0), task.act_dim.unwrap_or(world.1));
+    if declared != world {
+        stop_all(procs, Duration::from_secs(3));
+        bail!(
+            "the world {} has obs {}, act {}, but the learner's network takes obs {}, act {} (task.obs_dim, \
+             task.act_dim of {})",
+            train.name(),
+            world.0,
+            world.1,
+            declared.0,
+            declared.1,
+            run.dir.join("config.toml").display()
+        );
+    }
+    if (task.obs_dim, task.act_dim) != (Some(world.0), Some(world.1)) {
+        let mut cfg = run.cfg.clone();
+        (cfg.task.obs_dim, cfg.task.act_dim) = (Some(world.0), Some(world.1));
+        let path = run.dir.join("config.toml");
+        let text = format!(
+            "# Resolved config of this run (every default filled in, the world's sizes from its handshake); streamrl wrote it.\n{}",
+            cfg.to_toml()
+        );
+        common::records::write_atomic(&path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    }
+    tracing::info!("external world {}: obs {}, act {}", train.name(), world.0, world.1);
+    Ok(())
 }
 
 #[cfg(test)]

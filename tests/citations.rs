@@ -77,7 +77,10 @@ fn violations(rel: &str, text: &str, exists: &dyn Fn(&str) -> bool) -> Vec<Viola
         // A `§` is a section of an outside spec, except the paper's own sections ("paper §5.3").
         for (at, _) in line.match_indices('§') {
             if !line[..at].ends_with("paper ") {
-                out.push(Violation { line: line_no, what: "cites a `§` section of a file outside the repository".into() });
+                out.push(Violation {
+                    line: line_no,
+                    what: "cites a `§` section of a file outside the repository".into(),
+                });
             }
         }
         for path in doc_paths(line) {

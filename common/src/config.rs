@@ -84,16 +84,22 @@ pub enum TaskName {
     PushCube,
     /// ManiSkill3 UnitreeG1TransportBox-v1 on a G1-like upper body (obs 77, act 25).
     TransportBox,
+    /// A world in another process that speaks the external-world link (docs/protocol.md, "External
+    /// worlds"), e.g. a gymnasium environment served by `python/streamrl_world`; started by the
+    /// supervisor from `task.command`, its sizes come from its handshake.
+    External,
 }
 
 impl TaskName {
     /// (observation, action) sizes (docs/tasks/quadruped-reach.md; docs/tasks/push-cube.md;
     /// docs/tasks/transport-box.md), known without building a world so the learner never depends on the simulator.
+    /// An external world has none of its own ((0, 0)): its sizes are [`TaskConfig::dims`].
     pub fn dims(self) -> (usize, usize) {
         match self {
             TaskName::QuadrupedReach => (35, 12),
             TaskName::PushCube => (35, 8),
             TaskName::TransportBox => (77, 25),
+            TaskName::External => (0, 0),
         }
     }
 
@@ -103,6 +109,7 @@ impl TaskName {
             TaskName::QuadrupedReach => "quadruped-reach",
             TaskName::PushCube => "push-cube",
             TaskName::TransportBox => "transport-box",
+            TaskName::External => "external",
         }
     }
 
@@ -113,6 +120,8 @@ impl TaskName {
             TaskName::QuadrupedReach => 200,
             TaskName::PushCube => 50,
             TaskName::TransportBox => 100,
+            // The world's own time limit (e.g. gymnasium's registered one) ends its episodes.
+            TaskName::External => 0,
         }
     }
 }
@@ -123,15 +132,40 @@ impl TaskName {
 pub struct TaskConfig {
     /// Which task.
     pub name: TaskName,
-    /// Truncation length; defaults to the task's registered length.
+    /// Truncation length; defaults to the task's registered length (an external world: its own, 0).
     #[serde(default)]
     pub max_episode_steps: Option<u32>,
+    /// `external`: the program (and its arguments) that serves the world, started once for training
+    /// and once for evaluation (`STREAMRL_WORLD=train|eval` in its environment).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub command: Vec<String>,
+    /// `external`: the observation size the learner's network takes. Unset, the world's handshake
+    /// decides (written into the run's resolved config); set, the world must agree.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs_dim: Option<usize>,
+    /// `external`: the action size, as `obs_dim`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub act_dim: Option<usize>,
 }
 
 impl TaskConfig {
-    /// Effective truncation length.
+    /// A task of `name` with its defaults.
+    pub fn named(name: TaskName) -> Self {
+        Self { name, max_episode_steps: None, command: Vec::new(), obs_dim: None, act_dim: None }
+    }
+
+    /// Effective truncation length (0: an external world's own).
     pub fn max_episode_steps(&self) -> u32 {
         self.max_episode_steps.unwrap_or_else(|| self.name.default_max_episode_steps())
+    }
+
+    /// (observation, action) sizes: the task's own, or an external world's as configured or found by
+    /// its handshake ((0, 0) before it).
+    pub fn dims(&self) -> (usize, usize) {
+        match self.name {
+            TaskName::External => (self.obs_dim.unwrap_or(0), self.act_dim.unwrap_or(0)),
+            name => name.dims(),
+        }
     }
 }
 
@@ -1094,7 +1128,7 @@ impl PretrainConfig {
 
     /// The network architecture.
     pub fn arch(&self) -> crate::nn::Arch {
-        let (obs_dim, act_dim) = self.task.name.dims();
+        let (obs_dim, act_dim) = self.task.dims();
         crate::nn::Arch {
             obs_dim,
             act_dim,
@@ -1338,8 +1372,56 @@ impl RunConfig {
                 message: "only meaningful with scenario.preset; give each perturbation its own `start`".into(),
             });
         }
-        if self.task.max_episode_steps.is_none() {
+        if self.task.max_episode_steps.is_none() && self.task.name != TaskName::External {
             self.task.max_episode_steps = Some(self.task.name.default_max_episode_steps());
+        }
+        Ok(())
+    }
+
+    /// The task's own fields: an external world needs its command and takes only the perturbations
+    /// that act on actions; a built-in task takes none of an external world's fields.
+    fn validate_task(&self, path: &Path) -> Result<(), ConfigError> {
+        let bad = |field: &str, message: String| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            message,
+        };
+        let t = &self.task;
+        if t.name != TaskName::External {
+            for (field, set) in [
+                ("task.command", !t.command.is_empty()),
+                ("task.obs_dim", t.obs_dim.is_some()),
+                ("task.act_dim", t.act_dim.is_some()),
+            ] {
+                if set {
+                    return Err(bad(field, format!("only for name = \"external\"; {} has its own", t.name.name())));
+                }
+            }
+            return Ok(());
+        }
+        if t.command.is_empty() || t.command[0].is_empty() {
+            return Err(bad(
+                "task.command",
+                "expected the world's program and arguments, e.g. [\"python\", \"-m\", \"streamrl_world\", \"Pendulum-v1\"]"
+                    .into(),
+            ));
+        }
+        for (field, v, max) in
+            [("task.obs_dim", t.obs_dim, crate::wire::MAX_OBS), ("task.act_dim", t.act_dim, crate::wire::MAX_ACT)]
+        {
+            if let Some(v) = v
+                && !(1..=max).contains(&v)
+            {
+                return Err(bad(field, format!("expected 1 to {max} (the wire's limit), got {v}")));
+            }
+        }
+        for (i, p) in self.scenario.perturbations.iter().enumerate() {
+            if !matches!(p, Perturbation::ActionMask { .. } | Perturbation::ActionScale { .. }) {
+                return Err(bad(
+                    &format!("scenario.perturbations[{i}].kind"),
+                    "an external world takes only action-mask and action-scale (the others change its physics)".into(),
+                ));
+            }
         }
         Ok(())
     }
@@ -1357,9 +1439,10 @@ impl RunConfig {
         if self.steps == 0 {
             return Err(bad("steps", "expected a positive number of stream steps".into()));
         }
-        if self.task.max_episode_steps() == 0 {
+        if self.task.max_episode_steps() == 0 && self.task.name != TaskName::External {
             return Err(bad("task.max_episode_steps", "expected a positive episode length".into()));
         }
+        self.validate_task(path)?;
         let l = &self.learner;
         let unit = |field: &str, v: f32| -> Result<(), ConfigError> {
             if v.is_finite() && (0.0..=1.0).contains(&v) {
@@ -1462,7 +1545,7 @@ impl RunConfig {
                 format!("expected 0 (never) or 1 to 86400 seconds, got {stall}"),
             ));
         }
-        let act_dim = self.task.name.dims().1;
+        let act_dim = self.task.dims().1;
         for (i, p) in self.scenario.perturbations.iter().enumerate() {
             let field = |f: &str| format!("scenario.perturbations[{i}].{f}");
             if let Some(end) = p.end()
@@ -1484,6 +1567,7 @@ impl RunConfig {
             if let Perturbation::ActionMask { indices, .. }
             | Perturbation::ActionScale { indices, .. }
             | Perturbation::MotorStrength { indices, .. } = p
+                && act_dim > 0
                 && let Some(&k) = indices.iter().find(|&&k| k >= act_dim)
             {
                 return Err(bad(

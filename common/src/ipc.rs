@@ -22,6 +22,9 @@ use crate::wire::{Action, EvalReport, SnapshotHeader, Status, Step};
 /// The iceoryx2 service flavour used between processes.
 pub type Ipc = ipc::Service;
 
+/// A node of a run's namespace ([`Namespace::node`]).
+pub type IpcNode = Node<Ipc>;
+
 /// An IPC failure, with what was being done.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
@@ -66,6 +69,12 @@ pub mod names {
     pub const EVAL_REPORT: &str = "streamrl/eval-report";
     /// learner-proc → supervisor progress.
     pub const STATUS: &str = "streamrl/status";
+
+    /// An external world's link (docs/protocol.md, "External worlds"): requests to the world of `role`
+    /// (`train` or `eval`), its `Step` replies and its `WorldInfo` handshake.
+    pub fn world(role: &str) -> [String; 3] {
+        ["request", "reply", "info"].map(|s| format!("streamrl/world/{role}/{s}"))
+    }
 }
 
 /// The iceoryx2 namespace of one run: its own root directory and shared-memory prefix, so several runs
@@ -502,16 +511,31 @@ impl Waiter {
 /// socket (the pitfall in docs/architecture.md, "iceoryx2: what was measured"). Returns `Interrupted` once
 /// `stop` is set, `Timeout` after `timeout`.
 fn wait_for<S>(
-    mut try_receive: impl FnMut() -> Result<Option<S>, IpcError>,
+    try_receive: impl FnMut() -> Result<Option<S>, IpcError>,
     listener: &Listener<Ipc>,
     waiter: &Waiter,
     stop: &AtomicBool,
     timeout: Option<Duration>,
 ) -> Result<S, IpcError> {
+    wait_beating(try_receive, listener, waiter, stop, timeout, true)
+}
+
+/// [`wait_for`]; `beat = false` counts no progress while waiting, so that a peer that hangs shows as
+/// this process standing still (an external world, docs/protocol.md, "External worlds").
+fn wait_beating<S>(
+    mut try_receive: impl FnMut() -> Result<Option<S>, IpcError>,
+    listener: &Listener<Ipc>,
+    waiter: &Waiter,
+    stop: &AtomicBool,
+    timeout: Option<Duration>,
+    beat: bool,
+) -> Result<S, IpcError> {
     let t0 = Instant::now();
     let mut spins = 0u32;
     loop {
-        crate::liveness::beat();
+        if beat {
+            crate::liveness::beat();
+        }
         if let Some(s) = try_receive()? {
             if !matches!(waiter.mode, WaitMode::Spin) {
                 listener.try_wait(|_| {}).map_err(iox("drain listener"))?;
@@ -562,6 +586,16 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         timeout: Option<Duration>,
     ) -> Result<Sample<Ipc, T, ()>, IpcError> {
         wait_for(|| self.try_receive(), &self.listener, waiter, stop, timeout)
+    }
+
+    /// [`Self::receive_wait`] without counting progress while waiting.
+    pub fn receive_wait_quiet(
+        &self,
+        waiter: &Waiter,
+        stop: &AtomicBool,
+        timeout: Option<Duration>,
+    ) -> Result<Sample<Ipc, T, ()>, IpcError> {
+        wait_beating(|| self.try_receive(), &self.listener, waiter, stop, timeout, false)
     }
 }
 

@@ -43,6 +43,8 @@ pub enum Activity {
     Evaluating = 8,
     /// Writing a checkpoint.
     Checkpoint = 9,
+    /// sim-proc or eval-proc: waiting for its external world's answer.
+    WaitingForWorld = 10,
 }
 
 impl Activity {
@@ -59,6 +61,7 @@ impl Activity {
             Activity::WaitingForSnapshot => "waiting for a snapshot",
             Activity::Evaluating => "evaluating a snapshot",
             Activity::Checkpoint => "writing a checkpoint",
+            Activity::WaitingForWorld => "waiting for its external world",
         }
     }
 
@@ -75,6 +78,7 @@ impl Activity {
             WaitingForSnapshot,
             Evaluating,
             Checkpoint,
+            WaitingForWorld,
         ]
         .into_iter()
         .find(|a| *a as u64 == v)

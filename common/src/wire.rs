@@ -8,9 +8,9 @@
 use iceoryx2::prelude::*;
 
 /// Version of every message layout and of the stream protocol. Bump on any change.
-pub const PROTOCOL_VERSION: u32 = 2;
-/// Largest observation a [`Step`] can carry.
-pub const MAX_OBS: usize = 128;
+pub const PROTOCOL_VERSION: u32 = 3;
+/// Largest observation a [`Step`] can carry (gymnasium's Humanoid-v5 has 348).
+pub const MAX_OBS: usize = 384;
 /// Largest action an [`Action`] can carry.
 pub const MAX_ACT: usize = 32;
 
@@ -419,8 +419,118 @@ pub struct Status {
     pub step_p99_us: f32,
 }
 
+/// Kinds of [`WorldRequest`] (an external world's link, docs/protocol.md, "External worlds").
+pub mod world_request {
+    /// Ask for the world's [`super::WorldInfo`] (its sizes); answered on the info service.
+    pub const HELLO: u32 = 0;
+    /// Start an episode; answered by a `FIRST` [`super::Step`].
+    pub const RESET: u32 = 1;
+    /// Apply `act`; answered by the next [`super::Step`].
+    pub const STEP: u32 = 2;
+    /// The run is over: the world process exits (no answer).
+    pub const CLOSE: u32 = 3;
+    /// Bit of [`super::WorldRequest::flags`]: a `RESET` passes `seed` to `reset(seed=…)`.
+    pub const SEEDED: u32 = 1;
+}
+
+/// sim-proc or eval-proc → an external world process (e.g. Python's `streamrl_world`): one request,
+/// answered by a [`Step`] of the same `seq` (or, for `HELLO`, a [`WorldInfo`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("streamrl::WorldRequest")]
+pub struct WorldRequest {
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u32,
+    /// [`world_request`] kind.
+    pub kind: u32,
+    /// Request number, from 0; the answer carries it.
+    pub seq: u64,
+    /// Seed of a `RESET` with [`world_request::SEEDED`].
+    pub seed: u64,
+    /// [`world_request::SEEDED`] or 0.
+    pub flags: u32,
+    /// Valid entries in `act` (a `STEP`'s action size).
+    pub act_len: u32,
+    /// The action, in [-1, 1] per entry (the world rescales it to its bounds); entries past `act_len`
+    /// are zero.
+    pub act: [f32; MAX_ACT],
+}
+
+impl WorldRequest {
+    /// An empty request of our protocol version.
+    pub fn empty() -> Self {
+        Self { protocol: PROTOCOL_VERSION, kind: 0, seq: 0, seed: 0, flags: 0, act_len: 0, act: [0.0; MAX_ACT] }
+    }
+}
+
+/// Bits of [`WorldInfo::flags`].
+pub mod world_flags {
+    /// The world reports success (`info["success"]`); without it evaluations report returns only.
+    pub const HAS_SUCCESS: u32 = 1;
+}
+
+/// An external world → its requester: the answer to `HELLO`, the start-up handshake.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("streamrl::WorldInfo")]
+pub struct WorldInfo {
+    /// [`PROTOCOL_VERSION`] the world speaks.
+    pub protocol: u32,
+    /// Observation size.
+    pub obs_dim: u32,
+    /// Action size.
+    pub act_dim: u32,
+    /// [`world_flags`] bits.
+    pub flags: u32,
+    /// `seq` of the `HELLO` answered.
+    pub seq: u64,
+    /// The world's name (e.g. a gymnasium id), UTF-8, NUL-padded.
+    pub name: [u8; 64],
+}
+
+impl WorldInfo {
+    /// The name as text.
+    pub fn name(&self) -> String {
+        let end = self.name.iter().position(|&b| b == 0).unwrap_or(self.name.len());
+        String::from_utf8_lossy(&self.name[..end]).into_owned()
+    }
+    /// Protocol and size checks: the sizes must fit the wire.
+    pub fn validate(&self) -> Result<(), WireError> {
+        const M: &str = "WorldInfo";
+        check_protocol(M, self.protocol)?;
+        for (field, got, max) in [("obs_dim", self.obs_dim, MAX_OBS), ("act_dim", self.act_dim, MAX_ACT)] {
+            if got == 0 || got as usize > max {
+                return Err(WireError::Dimension { message: M, field, got: got as u64, expected: max as u64 });
+            }
+        }
+        Ok(())
+    }
+}
+
 const _: () = assert!(core::mem::size_of::<Step>() == 48 + 4 * MAX_OBS);
 const _: () = assert!(core::mem::size_of::<Action>() == 24 + 4 * MAX_ACT);
+const _: () = assert!(core::mem::size_of::<WorldRequest>() == 32 + 4 * MAX_ACT);
+const _: () = assert!(core::mem::size_of::<WorldInfo>() == 88);
+
+/// One wire type's layout: type name, size, alignment, and each field's name and offset.
+pub type Layout = (&'static str, usize, usize, Vec<(&'static str, usize)>);
+
+/// Size, alignment and field offsets of every wire type: what another language's mirror
+/// (python/streamrl_world/wire.py) must match exactly.
+pub fn layout() -> Vec<Layout> {
+    use core::mem::{align_of, offset_of, size_of};
+    macro_rules! layout {
+        ($name:literal, $t:ty, [$($f:ident),*]) => {
+            ($name, size_of::<$t>(), align_of::<$t>(), vec![$((stringify!($f), offset_of!($t, $f))),*])
+        };
+    }
+    vec![
+        layout!("streamrl::Step", Step, [protocol, obs_len, seq, step, episode, reward, flags, phase, reserved, obs]),
+        layout!("streamrl::Action", Action, [protocol, act_len, seq, flags, reserved, act]),
+        layout!("streamrl::WorldRequest", WorldRequest, [protocol, kind, seq, seed, flags, act_len, act]),
+        layout!("streamrl::WorldInfo", WorldInfo, [protocol, obs_dim, act_dim, flags, seq, name]),
+    ]
+}
 
 #[cfg(test)]
 mod tests {

@@ -61,7 +61,7 @@ pub struct Evaluator {
 impl Evaluator {
     /// The evaluator of a run.
     pub fn new(cfg: &RunConfig) -> Result<Self, EvalError> {
-        let (obs_dim, act_dim) = cfg.task.name.dims();
+        let (obs_dim, act_dim) = cfg.task.dims();
         Self::with_arch(
             &cfg.task,
             &cfg.scenario,
@@ -84,7 +84,24 @@ impl Evaluator {
         normalize_obs: bool,
         isa: Isa,
     ) -> Result<Self, EvalError> {
-        let env = Env::new(task, scenario)?;
+        Self::with_env(Env::new(task, scenario)?, eval, arch, seed, normalize_obs, isa)
+    }
+
+    /// The evaluator of a run on a world built elsewhere (an external world, [`Env::external`]).
+    pub fn external(cfg: &RunConfig, env: Env) -> Result<Self, EvalError> {
+        let (obs_dim, act_dim) = cfg.task.dims();
+        let arch = cfg.arch(obs_dim, act_dim);
+        Self::with_env(env, &cfg.eval, arch, cfg.seed, cfg.learner.normalize_obs, cfg.learner.isa)
+    }
+
+    fn with_env(
+        env: Env,
+        eval: &EvalConfig,
+        arch: Arch,
+        seed: u64,
+        normalize_obs: bool,
+        isa: Isa,
+    ) -> Result<Self, EvalError> {
         if (env.obs_dim(), env.act_dim()) != (arch.obs_dim, arch.act_dim) {
             return Err(EvalError::Wire(WireError::Dimension {
                 message: "Evaluator",
@@ -136,6 +153,9 @@ impl Evaluator {
         for _ in 0..self.cfg.episodes {
             self.env.set_stream_step(world_step);
             let mut obs = self.env.reset(&mut world_rng).to_vec();
+            if let Some(e) = self.env.take_error() {
+                return Err(e.into());
+            }
             let mut ret = 0.0f64;
             loop {
                 let input: &[f32] = if self.normalize_obs {
@@ -155,6 +175,9 @@ impl Evaluator {
                 }
                 common::liveness::beat();
                 let o = self.env.step(&self.action);
+                if let Some(e) = self.env.take_error() {
+                    return Err(e.into());
+                }
                 ret += o.reward as f64;
                 len_sum += 1;
                 if o.terminated || o.truncated {

@@ -28,7 +28,7 @@ use std::path::Path;
 static SAMPLES: Mutex<Vec<(&'static str, f64)>> = Mutex::new(Vec::new());
 
 fn env(model: JointModel) -> Env {
-    let task = TaskConfig { name: TaskName::QuadrupedReach, max_episode_steps: None };
+    let task = TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::QuadrupedReach) };
     Env::with_joint_model(&task, &ScenarioConfig::default(), model).expect("quadruped world")
 }
 
@@ -94,7 +94,7 @@ enum Build {
 }
 
 fn manipulation_env(task: TaskName, build: Build) -> Env {
-    let config = TaskConfig { name: task, max_episode_steps: None };
+    let config = TaskConfig { max_episode_steps: None, ..TaskConfig::named(task) };
     let scenario = ScenarioConfig::default();
     let settings = WorldSettings::default();
     let steps = config.max_episode_steps();

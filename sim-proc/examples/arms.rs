@@ -67,6 +67,7 @@ fn build(name: TaskName, world: &Value) -> Result<Task, Error> {
         TaskName::PushCube => push_cube::SOLVER,
         TaskName::TransportBox => transport_box::SOLVER,
         TaskName::QuadrupedReach => return Err("quadruped-reach: use the `replay` example".into()),
+        TaskName::External => return Err("external: not a rapier world".into()),
     };
     let int = |key: &str, default: usize| world.get(key).and_then(Value::as_u64).map_or(default, |x| x as usize);
     let settings = WorldSettings {
@@ -205,7 +206,7 @@ fn record(task: &Task, reward: f32, success: bool, fail: bool) -> Value {
                 "fail": fail, "terms": terms, "facing": terms.facing_start_table(), "hand_forces": t.hand_forces(),
             })
         }
-        Task::QuadrupedReach(_) => Value::Null,
+        Task::QuadrupedReach(_) | Task::External(_) => Value::Null,
     }
 }
 
@@ -226,7 +227,7 @@ fn replay(task: &mut Task, episodes: &[Value]) -> Result<Value, Error> {
                 let options = transport_box::ResetOptions { qpos: fixed(ep, "qpos")?, box_pose: pose(ep)? };
                 t.reset_with(&mut rng, &options);
             }
-            Task::QuadrupedReach(_) => unreachable!(),
+            Task::QuadrupedReach(_) | Task::External(_) => unreachable!(),
         }
         let mut steps = vec![record(task, 0.0, false, false)];
         for a in ep.get("actions").and_then(Value::as_array).map(Vec::as_slice).unwrap_or_default() {
@@ -245,7 +246,7 @@ fn replay(task: &mut Task, episodes: &[Value]) -> Result<Value, Error> {
                     let r = t.step(&a);
                     (r.reward, r.success, r.fail)
                 }
-                Task::QuadrupedReach(_) => unreachable!(),
+                Task::QuadrupedReach(_) | Task::External(_) => unreachable!(),
             };
             steps.push(record(task, reward, success, fail));
         }

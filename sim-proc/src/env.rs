@@ -53,6 +53,8 @@ pub enum TaskState {
     PushCube(Box<push_cube::PushCubeState>),
     /// transport-box.
     TransportBox(Box<transport_box::TransportBoxState>),
+    /// An external world: its state lives in its own process and is not saved.
+    External,
 }
 
 /// The evolving state of an [`Env`] (serde, for resume checkpoints).
@@ -81,6 +83,7 @@ impl Env {
             TaskName::QuadrupedReach => JointModel::Impulse,
             TaskName::PushCube => push_cube::JOINT_MODEL,
             TaskName::TransportBox => transport_box::JOINT_MODEL,
+            TaskName::External => JointModel::Impulse,
         }
     }
 
@@ -110,8 +113,28 @@ impl Env {
                 joint_model,
                 steps,
             )?)),
+            TaskName::External => {
+                return Err(SimError::External {
+                    world: "external".into(),
+                    message: "an external world runs in its own process (three-process runs only, not --in-process or evaluate)".into(),
+                });
+            }
         };
         Self::from_task(t, task.name, scenario)
+    }
+
+    /// An external world ([`crate::external`]) under `scenario` (action masks and scales only).
+    pub fn external(world: crate::external::ExternalWorld, scenario: &ScenarioConfig) -> Result<Env, SimError> {
+        Self::from_task(Task::External(Box::new(world)), TaskName::External, scenario)
+    }
+
+    /// The failure an external world's last reset or step kept ([`crate::external::ExternalWorld::take_error`]);
+    /// always `None` for the built-in tasks. Callers check it after each reset and step.
+    pub fn take_error(&mut self) -> Option<SimError> {
+        match &mut self.task {
+            Task::External(w) => w.take_error(),
+            _ => None,
+        }
     }
 
     /// Wrap an already built task (e.g. on a custom URDF) with a scenario. Perturbations the task has no
@@ -122,6 +145,7 @@ impl Env {
             Task::QuadrupedReach(_) => quadruped_reach::ACT_DIM,
             Task::PushCube(_) => push_cube::ACT_DIM,
             Task::TransportBox(_) => transport_box::ACT_DIM,
+            Task::External(w) => w.act_dim(),
         };
         let scenario = Scenario::new(scenario, name, act_dim)?;
         scenario.check_supported(&task)?;
@@ -143,6 +167,7 @@ impl Env {
             Task::QuadrupedReach(_) => quadruped_reach::OBS_DIM,
             Task::PushCube(_) => push_cube::OBS_DIM,
             Task::TransportBox(_) => transport_box::OBS_DIM,
+            Task::External(w) => w.obs_dim(),
         }
     }
 
@@ -165,6 +190,8 @@ impl Env {
                 Task::QuadrupedReach(q) => q.set_effects(&self.effects),
                 Task::PushCube(p) => p.set_effects(&self.effects),
                 Task::TransportBox(b) => b.set_effects(&self.effects),
+                // Masks and scales act on the action in `step`; the world has nothing else to change.
+                Task::External(_) => {}
             }
         }
     }
@@ -175,6 +202,7 @@ impl Env {
             Task::QuadrupedReach(q) => TaskState::QuadrupedReach(Box::new(q.state())),
             Task::PushCube(p) => TaskState::PushCube(Box::new(p.state())),
             Task::TransportBox(b) => TaskState::TransportBox(Box::new(b.state())),
+            Task::External(_) => TaskState::External,
         };
         EnvState { t: self.t, applied: self.applied.clone(), task }
     }
@@ -195,6 +223,12 @@ impl Env {
             (Task::QuadrupedReach(q), TaskState::QuadrupedReach(st)) => q.restore_state(st)?,
             (Task::PushCube(p), TaskState::PushCube(st)) => p.restore_state(st)?,
             (Task::TransportBox(b), TaskState::TransportBox(st)) => b.restore_state(st)?,
+            (Task::External(_), _) => {
+                return Err(SimError::State(
+                    "an external world's state lives in its own process; it cannot be restored from a checkpoint"
+                        .into(),
+                ));
+            }
             _ => return Err(SimError::State("the saved world is of another task".into())),
         }
         self.applied.copy_from_slice(&s.applied);
@@ -227,6 +261,7 @@ impl Env {
             Task::QuadrupedReach(q) => q.reset(rng),
             Task::PushCube(p) => p.reset(rng),
             Task::TransportBox(b) => b.reset(rng),
+            Task::External(w) => w.reset(rng),
         }
     }
 
@@ -244,6 +279,7 @@ impl Env {
             Task::QuadrupedReach(q) => q.reset_with(rng, options),
             Task::PushCube(p) => p.reset(rng),
             Task::TransportBox(b) => b.reset(rng),
+            Task::External(w) => w.reset(rng),
         }
     }
 
@@ -265,6 +301,10 @@ impl Env {
                 let r = b.step(&self.applied);
                 (r.reward, r.terminated, r.truncated, r.success, r.fail)
             }
+            Task::External(w) => {
+                let r = w.step(&self.applied);
+                (r.reward, r.terminated, r.truncated, r.success, false)
+            }
         };
         StepOutcome { reward, terminated, truncated, success, fail }
     }
@@ -276,6 +316,8 @@ impl Env {
             Task::QuadrupedReach(q) => q.hold_targets(),
             Task::PushCube(p) => p.hold_targets(),
             Task::TransportBox(b) => b.hold_targets(),
+            // A world in another process runs its own control loop; nothing to hold from here.
+            Task::External(_) => {}
         }
     }
 
@@ -285,6 +327,7 @@ impl Env {
             Task::QuadrupedReach(q) => q.obs(),
             Task::PushCube(p) => p.obs(),
             Task::TransportBox(b) => b.obs(),
+            Task::External(w) => w.obs(),
         }
     }
 
@@ -300,6 +343,7 @@ impl Env {
             Task::QuadrupedReach(q) => q.hold_action().to_vec(),
             Task::PushCube(p) => p.hold_action().to_vec(),
             Task::TransportBox(b) => b.hold_action().to_vec(),
+            Task::External(w) => vec![0.0; w.act_dim()],
         }
     }
 
@@ -309,6 +353,7 @@ impl Env {
             Task::QuadrupedReach(q) => q.base_position(),
             Task::PushCube(p) => p.base_position(),
             Task::TransportBox(b) => b.base_position(),
+            Task::External(_) => [0.0; 3],
         }
     }
 
@@ -319,6 +364,7 @@ impl Env {
             Task::QuadrupedReach(q) => q.joint_positions().to_vec(),
             Task::PushCube(p) => p.joint_positions().to_vec(),
             Task::TransportBox(b) => b.joint_positions().to_vec(),
+            Task::External(_) => Vec::new(),
         }
     }
 

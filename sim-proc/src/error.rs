@@ -44,4 +44,15 @@ pub enum SimError {
         /// What was expected.
         message: String,
     },
+    /// An external world failed: it answered wrongly, or the link to it broke.
+    #[error("external world {world}: {message}")]
+    External {
+        /// Which world (`train` or `eval`) and its name.
+        world: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// A termination request arrived while waiting for the external world.
+    #[error("interrupted while waiting for the external world")]
+    Interrupted,
 }

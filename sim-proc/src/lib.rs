@@ -9,12 +9,14 @@
 //!   `transport-box` (UnitreeG1TransportBox-v1, G1 upper body).
 //! * [`scenario`]: perturbation schedules (broken leg, slippery floor, goal shift, …).
 //! * [`Env`]: what sim-proc and eval-proc drive: one world + task + scenario state.
+//! * [`external`]: a world in another process (a gymnasium environment from Python).
 //! * [`stream`]: the training world's side of the lockstep stream (written by the lead).
 
 #![warn(missing_docs)]
 
 mod env;
 mod error;
+pub mod external;
 pub mod friction;
 pub mod robot;
 pub mod scenario;

@@ -114,6 +114,10 @@ impl Scenario {
                 }
                 (Task::PushCube(_) | Task::TransportBox(_), Perturbation::PayloadMass { .. }) => Some("payload-mass"),
                 (Task::TransportBox(_), Perturbation::GoalOffset { .. }) => Some("goal-offset"),
+                (Task::External(_), Perturbation::GroundFriction { .. }) => Some("ground-friction"),
+                (Task::External(_), Perturbation::PayloadMass { .. }) => Some("payload-mass"),
+                (Task::External(_), Perturbation::GoalOffset { .. }) => Some("goal-offset"),
+                (Task::External(_), Perturbation::MotorStrength { .. }) => Some("motor-strength"),
                 _ => None,
             };
             if let Some(kind) = unsupported {
@@ -121,13 +125,17 @@ impl Scenario {
                     Task::QuadrupedReach(_) => "quadruped-reach",
                     Task::PushCube(_) => "push-cube",
                     Task::TransportBox(_) => "transport-box",
+                    Task::External(_) => "external",
                 };
                 return Err(SimError::Scenario {
                     index,
                     message: format!(
-                        "kind \"{kind}\" is not supported by task {name} (supported: action-mask, action-scale, \
-                         motor-strength{})",
-                        if matches!(task, Task::PushCube(_)) { ", goal-offset" } else { "" }
+                        "kind \"{kind}\" is not supported by task {name} (supported: action-mask, action-scale{})",
+                        match task {
+                            Task::PushCube(_) => ", motor-strength, goal-offset",
+                            Task::External(_) => "",
+                            _ => ", motor-strength",
+                        }
                     ),
                 });
             }

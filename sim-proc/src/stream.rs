@@ -114,8 +114,13 @@ pub struct TrainingWorld {
 impl TrainingWorld {
     /// Build the training world of `cfg`; its RNG is `(seed, Sim, 0)`.
     pub fn new(cfg: &RunConfig, episodes: Option<EpisodesCsv>) -> Result<Self, StreamError> {
+        Self::with_env(cfg, Env::new(&cfg.task, &cfg.scenario)?, episodes)
+    }
+
+    /// [`Self::new`] on a world built elsewhere (an external world, [`Env::external`]).
+    pub fn with_env(cfg: &RunConfig, env: Env, episodes: Option<EpisodesCsv>) -> Result<Self, StreamError> {
         Ok(Self {
-            env: Env::new(&cfg.task, &cfg.scenario)?,
+            env,
             scenario: cfg.scenario.clone(),
             rng: rng_for(cfg.seed, Role::Sim, 0),
             seq: 0,
@@ -229,10 +234,16 @@ impl TrainingWorld {
         self.header(out, flags::FIRST, 0.0);
     }
 
-    /// Start the stream: reset and write `Step{seq=0, FIRST}`.
+    /// Start the stream: reset and write `Step{seq=0, FIRST}`. An external world's failure to reset
+    /// is kept for [`Self::take_env_error`].
     pub fn begin(&mut self, out: &mut Step) {
         self.seq = 0;
         self.reset(out);
+    }
+
+    /// The failure of an external world's last reset or step, if any ([`Env::take_error`]).
+    pub fn take_env_error(&mut self) -> Option<StreamError> {
+        self.env.take_error().map(StreamError::Sim)
     }
 
     /// Apply the learner's answer to the last step and write the next step into `out` (left untouched on
@@ -261,12 +272,18 @@ impl TrainingWorld {
         if ack {
             self.episode += 1;
             self.reset(out);
+            if let Some(e) = self.take_env_error() {
+                return Err(e);
+            }
             return Ok(Advance::Continue);
         }
         self.env.set_stream_step(self.step);
         let t0 = Instant::now();
         let o = self.env.step(action.act());
         self.latency.record("sim_step", t0.elapsed());
+        if let Some(e) = self.take_env_error() {
+            return Err(e);
+        }
         let phase = self.scenario.phase_at(self.step);
         self.step += 1;
         self.ep_return += o.reward as f64;

@@ -16,7 +16,7 @@ fn preset(name: &str) -> ScenarioConfig {
 }
 
 fn world(task: TaskName, scenario: &ScenarioConfig) -> Env {
-    Env::new(&TaskConfig { name: task, max_episode_steps: None }, scenario).expect("world")
+    Env::new(&TaskConfig { max_episode_steps: None, ..TaskConfig::named(task) }, scenario).expect("world")
 }
 
 /// A training world at stream step `t`: steps 0..t driven by the hold policy with resets at episode ends
@@ -136,15 +136,19 @@ fn impaired_joints_scale_and_stick_transport_box_actions_from_their_start() {
 fn unsupported_perturbations_are_refused() {
     let refuse = |task: TaskName, p: Perturbation, kind: &str| {
         let s = ScenarioConfig { preset: None, start: None, perturbations: vec![p] };
-        let e = Env::new(&TaskConfig { name: task, max_episode_steps: None }, &s).err().expect("refused");
+        let e =
+            Env::new(&TaskConfig { max_episode_steps: None, ..TaskConfig::named(task) }, &s).err().expect("refused");
         assert!(matches!(e, SimError::Scenario { index: 0, .. }) && e.to_string().contains(kind), "{e}");
     };
     refuse(TaskName::PushCube, Perturbation::GroundFriction { start: 0, end: None, friction: -1.8 }, "ground-friction");
     refuse(TaskName::PushCube, Perturbation::PayloadMass { start: 0, end: None, mass: 1.0 }, "payload-mass");
     refuse(TaskName::TransportBox, Perturbation::GoalOffset { start: 0, end: None, offset: [0.0, 1.0] }, "goal-offset");
     assert!(
-        Env::new(&TaskConfig { name: TaskName::PushCube, max_episode_steps: None }, &preset("impaired-joints"))
-            .is_err()
+        Env::new(
+            &TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::PushCube) },
+            &preset("impaired-joints")
+        )
+        .is_err()
     );
     let s = ScenarioConfig {
         preset: None,
@@ -155,7 +159,7 @@ fn unsupported_perturbations_are_refused() {
     let g = env.push_cube().unwrap().drive_gains();
     assert_eq!((g[6].stiffness, g[7].stiffness, g[8].stiffness), (1e3, 500.0, 500.0), "action 7 drives both fingers");
     let e = Env::new(
-        &TaskConfig { name: TaskName::PushCube, max_episode_steps: None },
+        &TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::PushCube) },
         &ScenarioConfig {
             preset: None,
             start: None,

@@ -14,7 +14,7 @@ use sim_proc::tasks::push_cube::{
 };
 
 fn task(steps: Option<u32>) -> TaskConfig {
-    TaskConfig { name: TaskName::PushCube, max_episode_steps: steps }
+    TaskConfig { max_episode_steps: steps, ..TaskConfig::named(TaskName::PushCube) }
 }
 
 fn env() -> Env {

@@ -11,7 +11,7 @@ use sim_proc::tasks::quadruped_reach::{
 use sim_proc::{Env, ResetOptions, SimError};
 
 fn task() -> TaskConfig {
-    TaskConfig { name: TaskName::QuadrupedReach, max_episode_steps: None }
+    TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::QuadrupedReach) }
 }
 
 fn env() -> Env {

@@ -32,7 +32,7 @@ fn every_task_continues_bit_for_bit_from_its_saved_state() {
         (TaskName::PushCube, "goal-shift"),
         (TaskName::TransportBox, "impaired-joints"),
     ] {
-        let task = TaskConfig { name, max_episode_steps: None };
+        let task = TaskConfig::named(name);
         let scenario = ScenarioConfig { preset: Some(preset.into()), start: Some(30), perturbations: vec![] };
         let mut env = Env::new(&task, &scenario).unwrap();
         let (mut rng, mut actions) = (rng_for(1, Role::Sim, 0), rng_for(1, Role::Learner, 0));
@@ -51,10 +51,8 @@ fn every_task_continues_bit_for_bit_from_its_saved_state() {
         assert!(got == expected, "{name:?}: the restored world diverges from the original");
 
         // A state of another task is refused with a clear error.
-        let other = TaskConfig {
-            name: if name == TaskName::PushCube { TaskName::TransportBox } else { TaskName::PushCube },
-            max_episode_steps: None,
-        };
+        let other =
+            TaskConfig::named(if name == TaskName::PushCube { TaskName::TransportBox } else { TaskName::PushCube });
         let mut wrong = Env::new(&other, &ScenarioConfig::default()).unwrap();
         let e = wrong.restore_state(&state).unwrap_err().to_string();
         assert!(e.contains("resume state"), "{e}");

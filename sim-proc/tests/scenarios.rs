@@ -10,7 +10,7 @@ use sim_proc::{Env, SimError};
 const START: u64 = 50;
 
 fn task() -> TaskConfig {
-    TaskConfig { name: TaskName::QuadrupedReach, max_episode_steps: None }
+    TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::QuadrupedReach) }
 }
 
 fn preset(name: &str) -> ScenarioConfig {

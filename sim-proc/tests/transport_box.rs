@@ -15,7 +15,7 @@ use sim_proc::tasks::transport_box::{
 };
 
 fn task(steps: Option<u32>) -> TaskConfig {
-    TaskConfig { name: TaskName::TransportBox, max_episode_steps: steps }
+    TaskConfig { max_episode_steps: steps, ..TaskConfig::named(TaskName::TransportBox) }
 }
 
 fn env_with(steps: Option<u32>) -> Env {

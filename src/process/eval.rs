@@ -4,21 +4,35 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::Context;
-use common::config::RunConfig;
+use common::config::{RunConfig, TaskName};
 use common::ipc::{self, Qos, REPORT_BUFFER, SnapshotInbox, names};
 use common::liveness::{self, Activity};
 use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::{EvalCsv, Latency, read_eval_rows};
 use common::wire::{EvalReport, WireError};
 use eval_proc::Evaluator;
+use sim_proc::external::{self, ExternalWorld};
 
 /// The process's main loop; its exit code.
 pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
     let stop = ipc::termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
-    let mut evaluator = Evaluator::new(&cfg)?;
+    let mut evaluator = if cfg.task.name == TaskName::External {
+        let link = ExternalWorld::connect(
+            &args.namespace(),
+            "eval",
+            args.waiter(&cfg),
+            stop.clone(),
+            external::STARTUP_TIMEOUT,
+            Activity::Evaluating,
+        )?;
+        external::check_dims(&cfg.task, "eval", link.info())?;
+        tracing::info!("eval-proc: connected to the external world {}", link.info().name());
+        Evaluator::external(&cfg, sim_proc::Env::external(link, &cfg.scenario)?)?
+    } else {
+        Evaluator::new(&cfg)?
+    };
     let arch = evaluator.arch();
     let expected = cfg.eval.eval_steps(cfg.steps);
     let csv_path = args.run_dir.join("eval.csv");
@@ -79,9 +93,14 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
         params.copy_from_slice(sample.payload());
         drop(sample);
         liveness::doing(Activity::Evaluating, header.step);
-        let report = evaluator
-            .evaluate(&params, header.step, header.index)
-            .with_context(|| format!("evaluating step {step}"))?;
+        let report = match evaluator.evaluate(&params, header.step, header.index) {
+            Ok(r) => r,
+            Err(_) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
+                tracing::warn!("eval-proc: interrupted while evaluating step {step}");
+                return Ok(ExitCode::from(EXIT_INTERRUPTED));
+            }
+            Err(e) => return Err(anyhow::Error::new(e).context(format!("evaluating step {step}"))),
+        };
         latency.record("evaluate", Duration::from_secs_f32(report.wall_seconds));
         csv.append(&report)?;
         reports.send_with(report, |_| {})?;

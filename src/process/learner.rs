@@ -21,7 +21,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
     let stop = ipc::termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
-    let (obs_dim, act_dim) = cfg.task.name.dims();
+    let (obs_dim, act_dim) = cfg.task.dims();
     let mut stream = LearnerStream::new(&cfg, obs_dim, act_dim)?;
     // The world steps while we wait for it: finish each update and start the next in that time.
     stream.set_use_world_time(true);

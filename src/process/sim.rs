@@ -5,13 +5,14 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use common::config::RunConfig;
+use common::config::{RunConfig, TaskName};
 use common::ipc::{self, STREAM_BUFFER, names};
 use common::liveness::{self, Activity};
 use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::EpisodesCsv;
 use common::resume;
 use common::wire::{Action, Step};
+use sim_proc::external::{self, ExternalWorld};
 use sim_proc::stream::{Advance, SimCheckpoint, TrainingWorld};
 
 /// The process's main loop; its exit code.
@@ -24,7 +25,22 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
         Some(_) => EpisodesCsv::append_to(&episodes_path)?,
         None => EpisodesCsv::create(&episodes_path)?,
     };
-    let mut world = TrainingWorld::new(&cfg, Some(episodes))?;
+    let waiter = args.waiter(&cfg);
+    let mut world = if cfg.task.name == TaskName::External {
+        let link = ExternalWorld::connect(
+            &args.namespace(),
+            "train",
+            waiter,
+            stop.clone(),
+            external::STARTUP_TIMEOUT,
+            Activity::Stepping,
+        )?;
+        external::check_dims(&cfg.task, "train", link.info())?;
+        tracing::info!("sim-proc: connected to the external world {}", link.info().name());
+        TrainingWorld::with_env(&cfg, sim_proc::Env::external(link, &cfg.scenario)?, Some(episodes))?
+    } else {
+        TrainingWorld::new(&cfg, Some(episodes))?
+    };
     if let Some(k) = args.resume_step {
         let c: SimCheckpoint = resume::read_part(&args.run_dir, k, resume::Part::Sim)?;
         world.restore(&c).with_context(|| format!("resuming from the checkpoint at step {k}"))?;
@@ -33,7 +49,6 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     if let Some(v) = args.protocol_version {
         world.set_protocol_version(v);
     }
-    let waiter = args.waiter(&cfg);
     let node = args.namespace().node("sim-proc")?;
     let steps = ipc::outbox::<Step>(&node, names::STEP, STREAM_BUFFER, args.notify(&cfg))?;
     let actions = ipc::inbox::<Action>(&node, names::ACTION, STREAM_BUFFER)?;
@@ -44,7 +59,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     if args.resume_step.is_none() {
         steps.try_send_with(Step::empty(), |m| -> Result<bool, sim_proc::stream::StreamError> {
             world.begin(m);
-            Ok(true)
+            world.take_env_error().map_or(Ok(true), Err)
         })?;
     }
     let deadline =
@@ -78,12 +93,18 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
         world.latency.record("wait_action", t0.elapsed());
         liveness::doing(Activity::Stepping, world.step_count());
         let mut advance = Advance::Continue;
-        let sent = steps
-            .try_send_with(Step::empty(), |m| {
-                advance = world.advance(&action, m)?;
-                Ok::<_, sim_proc::stream::StreamError>(advance == Advance::Continue)
-            })
-            .with_context(|| format!("at stream step {}", world.step_count()))?;
+        let sent = match steps.try_send_with(Step::empty(), |m| {
+            advance = world.advance(&action, m)?;
+            Ok::<_, sim_proc::stream::StreamError>(advance == Advance::Continue)
+        }) {
+            Ok(sent) => sent,
+            Err(_) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
+                world.flush()?;
+                tracing::warn!("sim-proc: interrupted at step {}", world.step_count());
+                return Ok(ExitCode::from(EXIT_INTERRUPTED));
+            }
+            Err(e) => return Err(anyhow::Error::new(e).context(format!("at stream step {}", world.step_count()))),
+        };
         drop(action);
         if advance == Advance::Checkpoint {
             let path = world.save_checkpoint(&args.run_dir)?;

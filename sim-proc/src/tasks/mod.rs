@@ -61,6 +61,8 @@ pub enum Task {
     PushCube(Box<PushCube>),
     /// ManiSkill3 UnitreeG1TransportBox-v1.
     TransportBox(Box<TransportBox>),
+    /// A world in another process ([`crate::external`]).
+    External(Box<crate::external::ExternalWorld>),
 }
 
 /// The version of a task's world dynamics, as `"<task>/<version>"` (e.g. `"quadruped-reach/2"`): written
@@ -69,7 +71,7 @@ pub fn world_version(task: common::config::TaskName) -> String {
     use common::config::TaskName;
     let version = match task {
         TaskName::QuadrupedReach => quadruped_reach::WORLD_VERSION,
-        TaskName::PushCube | TaskName::TransportBox => 1,
+        TaskName::PushCube | TaskName::TransportBox | TaskName::External => 1,
     };
     format!("{}/{version}", task.name())
 }

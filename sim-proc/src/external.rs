@@ -1,0 +1,296 @@
+//! A world in another process (docs/protocol.md, "External worlds"): e.g. a gymnasium environment
+//! served by the Python package `python/streamrl_world`. sim-proc (training) and eval-proc
+//! (evaluation) each drive their own instance through three services of the run's namespace: they
+//! publish [`WorldRequest`]s (hello, reset, step, close), the world answers each with a [`Step`] of
+//! the same `seq` (a hello with a [`WorldInfo`]).
+//!
+//! While it waits for an answer the caller counts no progress (`liveness`), so a world that hangs
+//! shows as its caller standing still "waiting for its external world", and the supervisor names it.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use common::ipc::{self, Inbox, IpcError, IpcNode, Namespace, Outbox, STREAM_BUFFER, Waiter, names};
+use common::liveness::{self, Activity};
+use common::rng::StreamRng;
+use common::wire::{MAX_ACT, Step, WorldInfo, check_seq, flags, world_flags, world_request};
+
+use crate::SimError;
+
+/// The link to one external world.
+pub struct ExternalWorld {
+    role: String,
+    requests: Outbox<WorldRequest>,
+    replies: Inbox<Step>,
+    infos: Inbox<WorldInfo>,
+    waiter: Waiter,
+    stop: Arc<AtomicBool>,
+    seq: u64,
+    info: WorldInfo,
+    obs: Vec<f32>,
+    /// What the caller was doing before it waited (restored after each answer).
+    after: Activity,
+    error: Option<SimError>,
+    /// Tell the world to exit when this link goes (the driving link's; not the supervisor's handshake).
+    close_on_drop: bool,
+    // Dropped last: the ports above belong to it.
+    _node: IpcNode,
+}
+
+use common::wire::WorldRequest;
+
+// SAFETY: iceoryx2's `ipc::Service` ports share their node's state through `Rc`s, which is why they
+// are not `Send`. Every such `Rc` of this link lives inside this struct (its own node and the ports
+// made from it, none handed out), so moving the whole link to another thread moves every clone at
+// once and no count is ever touched from two threads; it is never shared (`Sync`).
+unsafe impl Send for ExternalWorld {}
+
+/// One answer of the world to a reset or a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// Reward of the step (0 after a reset).
+    pub reward: f32,
+    /// The episode reached a terminal state.
+    pub terminated: bool,
+    /// The episode was cut (time limit).
+    pub truncated: bool,
+    /// `info["success"]` of the step.
+    pub success: bool,
+}
+
+impl ExternalWorld {
+    /// Open the link to the world of `role` (`train` or `eval`) and shake hands: wait up to `timeout`
+    /// for it to subscribe, ask for its [`WorldInfo`] and check its protocol version and sizes.
+    /// `after` is what the caller does between answers (for its liveness report).
+    pub fn connect(
+        ns: &Namespace,
+        role: &str,
+        waiter: Waiter,
+        stop: Arc<AtomicBool>,
+        timeout: Duration,
+        after: Activity,
+    ) -> Result<Self, SimError> {
+        let mut w = Self::open(ns, role, waiter, stop, after)?;
+        w.requests
+            .wait_for_subscribers(1, timeout, &format!("the {role} world to subscribe"), &w.stop)
+            .map_err(|e| w.fail(e))?;
+        w.send_hello()?;
+        let info = loop {
+            let sample = w.infos.receive_wait(&w.waiter, &w.stop, Some(timeout)).map_err(|e| w.fail(e))?;
+            if sample.payload().seq == w.seq {
+                break *sample.payload();
+            }
+        };
+        w.accept(info)?;
+        w.close_on_drop = true;
+        Ok(w)
+    }
+
+    /// Open the link without the handshake (the supervisor's, which polls [`Self::try_info`] while it
+    /// watches the world process).
+    pub fn open(
+        ns: &Namespace,
+        role: &str,
+        waiter: Waiter,
+        stop: Arc<AtomicBool>,
+        after: Activity,
+    ) -> Result<Self, SimError> {
+        let err = |e: IpcError| SimError::External { world: role.to_string(), message: e.to_string() };
+        let [request, reply, info] = names::world(role);
+        let node = ns.node(&format!("{role}-world-link")).map_err(err)?;
+        let notify = !matches!(waiter.mode, common::config::WaitMode::Spin);
+        Ok(Self {
+            requests: ipc::outbox(&node, &request, STREAM_BUFFER, notify).map_err(err)?,
+            replies: ipc::inbox(&node, &reply, STREAM_BUFFER).map_err(err)?,
+            infos: ipc::inbox(&node, &info, STREAM_BUFFER).map_err(err)?,
+            role: role.to_string(),
+            waiter,
+            stop,
+            seq: 0,
+            info: WorldInfo { protocol: 0, obs_dim: 0, act_dim: 0, flags: 0, seq: 0, name: [0; 64] },
+            obs: Vec::new(),
+            after,
+            error: None,
+            close_on_drop: false,
+            _node: node,
+        })
+    }
+
+    /// Whether the world has subscribed to its requests.
+    pub fn subscribed(&self) -> bool {
+        self.requests.subscribers() >= 1
+    }
+
+    /// Ask for the world's [`WorldInfo`].
+    pub fn send_hello(&mut self) -> Result<(), SimError> {
+        let seq = self.seq;
+        self.requests
+            .send_with(WorldRequest::empty(), |r| {
+                r.kind = world_request::HELLO;
+                r.seq = seq;
+            })
+            .map_err(|e| self.fail(e))
+    }
+
+    /// The answer to the last hello, if it is there (checked as [`Self::connect`] checks it).
+    pub fn try_info(&mut self) -> Result<Option<WorldInfo>, SimError> {
+        while let Some(sample) = self.infos.try_receive().map_err(|e| self.fail(e))? {
+            if sample.payload().seq == self.seq {
+                let info = *sample.payload();
+                drop(sample);
+                self.accept(info)?;
+                return Ok(Some(info));
+            }
+        }
+        Ok(None)
+    }
+
+    fn accept(&mut self, info: WorldInfo) -> Result<(), SimError> {
+        info.validate().map_err(|e| self.error_of(format!("handshake: {e}")))?;
+        self.info = info;
+        self.obs = vec![0.0; info.obs_dim as usize];
+        self.seq += 1;
+        Ok(())
+    }
+
+    fn error_of(&self, message: String) -> SimError {
+        let name = self.info.name();
+        let world = if name.is_empty() { self.role.clone() } else { format!("{} ({name})", self.role) };
+        SimError::External { world, message }
+    }
+
+    fn fail(&self, e: IpcError) -> SimError {
+        match e {
+            IpcError::Interrupted => SimError::Interrupted,
+            e => self.error_of(e.to_string()),
+        }
+    }
+
+    /// The handshake's answer.
+    pub fn info(&self) -> &WorldInfo {
+        &self.info
+    }
+
+    /// Observation size.
+    pub fn obs_dim(&self) -> usize {
+        self.info.obs_dim as usize
+    }
+
+    /// Action size.
+    pub fn act_dim(&self) -> usize {
+        self.info.act_dim as usize
+    }
+
+    /// Whether the world reports success.
+    pub fn has_success(&self) -> bool {
+        self.info.flags & world_flags::HAS_SUCCESS != 0
+    }
+
+    /// The latest observation.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// The first failure since the last call (a reset or step that failed returns a terminated outcome
+    /// and keeps its error here; the caller checks after each call).
+    pub fn take_error(&mut self) -> Option<SimError> {
+        self.error.take()
+    }
+
+    /// Start an episode with `reset(seed=…)`, the seed drawn from `rng`.
+    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        use rand::Rng;
+        let seed = rng.next_u64() >> 1; // gymnasium seeds are non-negative Python ints
+        if let Err(e) = self.exchange(world_request::RESET, seed, &[]) {
+            self.error.get_or_insert(e);
+            self.obs.fill(0.0);
+        }
+        &self.obs
+    }
+
+    /// Apply `action` (in [-1, 1]; the world rescales it to its bounds).
+    pub fn step(&mut self, action: &[f32]) -> Outcome {
+        match self.exchange(world_request::STEP, 0, action) {
+            Ok(o) => o,
+            Err(e) => {
+                self.error.get_or_insert(e);
+                Outcome { reward: 0.0, terminated: true, truncated: false, success: false }
+            }
+        }
+    }
+
+    fn exchange(&mut self, kind: u32, seed: u64, action: &[f32]) -> Result<Outcome, SimError> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        debug_assert!(action.len() <= MAX_ACT);
+        let seq = self.seq;
+        self.requests
+            .send_with(WorldRequest::empty(), |r| {
+                r.kind = kind;
+                r.seq = seq;
+                r.seed = seed;
+                r.flags = if kind == world_request::RESET { world_request::SEEDED } else { 0 };
+                r.act_len = action.len() as u32;
+                r.act[..action.len()].copy_from_slice(action);
+            })
+            .map_err(|e| self.fail(e))?;
+        liveness::doing(Activity::WaitingForWorld, seq);
+        let sample = self.replies.receive_wait_quiet(&self.waiter, &self.stop, None).map_err(|e| self.fail(e))?;
+        liveness::doing(self.after, seq);
+        let s = sample.payload();
+        check_seq("Step", s.seq, seq).map_err(|e| self.error_of(e.to_string()))?;
+        s.validate(self.obs.len()).map_err(|e| self.error_of(e.to_string()))?;
+        let first = s.has(flags::FIRST);
+        if first != (kind == world_request::RESET) {
+            let what = if first { "a first step answering a step" } else { "a step without FIRST answering a reset" };
+            return Err(self.error_of(format!("seq {seq}: {what}")));
+        }
+        self.obs.copy_from_slice(s.obs());
+        let o = Outcome {
+            reward: s.reward,
+            terminated: s.has(flags::TERMINATED),
+            truncated: s.has(flags::TRUNCATED),
+            success: s.has(flags::SUCCESS),
+        };
+        drop(sample);
+        self.seq += 1;
+        Ok(o)
+    }
+}
+
+impl Drop for ExternalWorld {
+    /// The run is over for this world: tell it to exit (best effort; a dead world needs no telling).
+    fn drop(&mut self) {
+        if !self.close_on_drop {
+            return;
+        }
+        let seq = self.seq;
+        let _ = self.requests.send_with(WorldRequest::empty(), |r| {
+            r.kind = world_request::CLOSE;
+            r.seq = seq;
+        });
+    }
+}
+
+/// Check a world's handshake against the sizes the run's networks take (`task.obs_dim`/`act_dim` of
+/// the resolved config); the error names both.
+pub fn check_dims(task: &common::config::TaskConfig, role: &str, info: &WorldInfo) -> Result<(), SimError> {
+    let (obs, act) = task.dims();
+    if (obs, act) == (info.obs_dim as usize, info.act_dim as usize) {
+        return Ok(());
+    }
+    Err(SimError::External {
+        world: format!("{role} ({})", info.name()),
+        message: format!(
+            "the world has obs {}, act {}, but the learner's network takes obs {obs}, act {act} \
+             (task.obs_dim, task.act_dim of the run's config)",
+            info.obs_dim, info.act_dim
+        ),
+    })
+}
+
+/// How long a world gets to start (import its simulator, build its environment) and answer the
+/// handshake.
+pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(60);
