@@ -216,8 +216,10 @@ fn a_late_action_makes_the_world_hold_its_targets_and_the_run_goes_on() {
         .and_then(|l| l.split(',').nth(2))
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no held_step row in latency-sim.csv:\n{latency}"));
-    // 1.5 s at one hold per ≥ 20 ms: some tens; far fewer than 1.5 s / 20 ms = 75 would mean no deadline.
-    assert!((20..=80).contains(&held), "{held} held control steps in 1.5 s with a 20 ms deadline");
+    // 1.5 s at one hold per ≥ 20 ms gives some tens (at most 75). Holding without waiting for the
+    // deadline would give thousands (a control step is ≈ 0.4 ms). The upper bound leaves room for holds
+    // a loaded host adds outside the stop.
+    assert!((20..=400).contains(&held), "{held} held control steps in 1.5 s with a 20 ms deadline");
     let episodes = std::fs::read_to_string(run_dir.join("episodes.csv")).unwrap();
     assert!(episodes.lines().count() > 1, "no episodes recorded");
     let _ = std::fs::remove_dir_all(&dir);
