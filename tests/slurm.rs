@@ -176,6 +176,11 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
                 if did_requeue && path == requeued && state.contains("resumes from step") {
                     seen.insert("pending requeued");
                 }
+            } else if did_requeue && path == requeued && state.contains("DUE TO JOB REQUEUE") {
+                // Between the requeue's cancel and its return to the queue, squeue does not list the
+                // task for a moment, so its interrupted run shows as failed; the loop goes on to see
+                // it pending and resumed.
+                assert!(state.starts_with("failed: incomplete (status interrupted)"), "{line}");
             } else {
                 panic!("unexpected status {line:?}:\n{stdout}");
             }
