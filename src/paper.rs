@@ -19,7 +19,7 @@ use rand::RngExt;
 use serde::Deserialize;
 
 use crate::metrics::{MeanStd, RunMetrics};
-use crate::report::{Column, RowKey, RunRecord, Tables};
+use crate::report::{Column, RowKey, RunRecord, Tables, pm};
 
 /// Bootstrap resamples per comparison.
 const RESAMPLES: usize = 10_000;
@@ -225,10 +225,33 @@ impl Verdict<'_> {
 
 /// Per-seed values of a cell on a metric.
 fn seed_values(t: &Tables, row: &str, scenario: &str, metric: Metric) -> Option<Vec<f64>> {
-    let (key, cell) =
-        t.cells.iter().find(|((r, c), _)| r.label == row && c.scenario == scenario && c.is_quadruped())?;
-    let _ = key;
+    let (_, cell) = t.cells.iter().find(|((r, c), _)| r.label == row && c.scenario == scenario && c.is_quadruped())?;
     Some(cell.per_seed.iter().filter_map(|m| metric.of(m)).collect())
+}
+
+/// One comparison from the per-seed values of its two cells (`seed` seeds its bootstrap).
+fn judge(hi: &str, lo: &str, a: Option<Vec<f64>>, b: Option<Vec<f64>>, seed: u64) -> (Outcome, Option<Measured>) {
+    match (a, b) {
+        (Some(a), Some(b)) if a.len() >= 2 && b.len() >= 2 => {
+            let diff = a.iter().sum::<f64>() / a.len() as f64 - b.iter().sum::<f64>() / b.len() as f64;
+            let interval = bootstrap_interval(&a, &b, seed);
+            let outcome = if interval.0 > 0.0 {
+                Outcome::Holds
+            } else if diff > 0.0 {
+                Outcome::NotSignificant
+            } else {
+                Outcome::Reversed
+            };
+            (outcome, Some(Measured { diff, interval }))
+        }
+        (a, b) => {
+            let what = |name: &str, v: &Option<Vec<f64>>| match v {
+                None => format!("no {name} runs"),
+                Some(v) => format!("{} {name} seed(s)", v.len()),
+            };
+            (Outcome::NotMeasurable(format!("{}, {}", what(hi, &a), what(lo, &b))), None)
+        }
+    }
 }
 
 /// Judge every finding against the tables.
@@ -238,38 +261,14 @@ pub fn verdicts<'a>(paper: &'a Paper, t: &Tables) -> Vec<Verdict<'a>> {
         .findings
         .iter()
         .map(|f| {
+            let pairs =
+                f.compare.iter().flat_map(|c| c.higher.iter().flat_map(|h| c.lower.iter().map(move |l| (h, l))));
             let mut comparisons = Vec::new();
-            for c in &f.compare {
-                for (hi, lo) in c.higher.iter().flat_map(|h| c.lower.iter().map(move |l| (h, l))) {
-                    for &m in &f.metrics {
-                        for s in &f.scenarios {
-                            index += 1;
-                            let (a, b) = (seed_values(t, hi, s, m), seed_values(t, lo, s, m));
-                            let (outcome, measured) = match (a, b) {
-                                (Some(a), Some(b)) if a.len() >= 2 && b.len() >= 2 => {
-                                    let diff =
-                                        a.iter().sum::<f64>() / a.len() as f64 - b.iter().sum::<f64>() / b.len() as f64;
-                                    let interval = bootstrap_interval(&a, &b, index);
-                                    let o = if interval.0 > 0.0 {
-                                        Outcome::Holds
-                                    } else if diff > 0.0 {
-                                        Outcome::NotSignificant
-                                    } else {
-                                        Outcome::Reversed
-                                    };
-                                    (o, Some(Measured { diff, interval }))
-                                }
-                                (a, b) => {
-                                    let what = |name: &str, v: &Option<Vec<f64>>| match v {
-                                        None => format!("no {name} runs"),
-                                        Some(v) => format!("{} {name} seed(s)", v.len()),
-                                    };
-                                    (Outcome::NotMeasurable(format!("{}, {}", what(hi, &a), what(lo, &b))), None)
-                                }
-                            };
-                            comparisons.push((hi.clone(), lo.clone(), m, s.clone(), outcome, measured));
-                        }
-                    }
+            for (hi, lo) in pairs {
+                for (&m, s) in f.metrics.iter().flat_map(|m| f.scenarios.iter().map(move |s| (m, s))) {
+                    index += 1;
+                    let (outcome, measured) = judge(hi, lo, seed_values(t, hi, s, m), seed_values(t, lo, s, m), index);
+                    comparisons.push((hi.clone(), lo.clone(), m, s.clone(), outcome, measured));
                 }
             }
             Verdict { finding: f, comparisons }
@@ -287,10 +286,6 @@ pub fn warm_start_mean(r: &RunRecord) -> Option<f64> {
         .map(|e| e.success_rate)
         .collect();
     MeanStd::of(&xs).map(|m| m.mean)
-}
-
-fn pm(m: &MeanStd) -> String {
-    format!("{:.3} ± {:.3}", m.mean, m.std)
 }
 
 fn paper_pm(v: Option<PaperValue>) -> String {

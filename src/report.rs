@@ -362,7 +362,8 @@ impl Tables {
     }
 }
 
-fn pm(m: &MeanStd) -> String {
+/// `mean ± std` to three decimals, as the tables print a cell.
+pub(crate) fn pm(m: &MeanStd) -> String {
     format!("{:.3} ± {:.3}", m.mean, m.std)
 }
 
