@@ -16,8 +16,9 @@
 //! Signals: near its time limit Slurm sends USR1 to the batch shell alone (`--signal=B:USR1@…`); the
 //! script forwards it to streamrl as SIGTERM, which stops the run cleanly (a checkpoint at the current
 //! step), and requeues the task, which then resumes from that checkpoint. A cancel, `scontrol requeue`
-//! or preemption sends SIGTERM to every process of the job at once; the run stops where it is and a
-//! requeued task resumes from its newest periodic checkpoint (`checkpoint.every`), to the same results.
+//! or preemption sends SIGTERM to every process of the job at once; the run's processes pass theirs on
+//! to their supervisor ([`common::ipc::supervised_termination_flag`]), so this too is a clean shutdown,
+//! and a requeued task resumes from its checkpoint, to the same results.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -351,7 +352,8 @@ requeue=0
 # Near the time limit Slurm sends USR1 to this shell alone (--signal above): streamrl stops cleanly
 # (SIGTERM: a checkpoint at the current step), then the task requeues itself to resume from it.
 trap 'requeue=1; [ -n "$pid" ] && kill -TERM "$pid"' USR1
-# A cancel, requeue or preemption sends SIGTERM to this shell and to every process of the job.
+# A cancel, requeue or preemption sends SIGTERM to this shell and to every process of the job (the
+# run's processes leave the stopping to streamrl, so this too is a clean shutdown).
 trap '[ -n "$pid" ] && kill -TERM "$pid" 2>/dev/null' TERM
 {cmd} &
 pid=$!

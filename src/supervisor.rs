@@ -504,6 +504,7 @@ fn supervise(
         let (log, file) = open_log(name)?;
         let mut cmd = launcher.command(p);
         cmd.arg("--run-dir").arg(&run.dir).arg("--namespace").arg(&ns.id);
+        cmd.arg("--supervisor").arg(std::process::id().to_string());
         if let Some(k) = resume_step {
             cmd.arg("--resume-step").arg(k.to_string());
         }

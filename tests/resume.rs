@@ -118,15 +118,33 @@ fn wait_for_checkpoint(run_dir: &Path, step: u64, child: &mut Child) {
     }
 }
 
-/// Wait until eval.csv has `rows` rows, then Ctrl-C the supervisor: it must stop cleanly (exit 130).
-fn interrupt_after_evaluations(run_dir: &Path, rows: usize, mut sup: Child) {
+/// Who is told to stop a run.
+#[derive(Clone, Copy)]
+enum Stop {
+    /// Ctrl-C to the supervisor.
+    Supervisor,
+    /// SIGTERM to the supervisor and each of its processes at once, as a batch system cancels a job.
+    EveryProcess,
+}
+
+/// Wait until eval.csv has `rows` rows, then stop the run: it must stop cleanly (exit 130).
+fn interrupt_after_evaluations(run_dir: &Path, rows: usize, mut sup: Child, how: Stop) {
     let t0 = Instant::now();
     while std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() <= rows).unwrap_or(true) {
         assert!(sup.try_wait().unwrap().is_none(), "run ended before {rows} evaluations");
         assert!(t0.elapsed() < Duration::from_secs(120), "no evaluations written");
         std::thread::sleep(Duration::from_millis(5));
     }
-    kill(sup.id() as i32, libc::SIGINT);
+    match how {
+        Stop::Supervisor => kill(sup.id() as i32, libc::SIGINT),
+        Stop::EveryProcess => {
+            let children = ["sim-proc", "learner-proc", "eval-proc"]
+                .map(|n| pid_of(n, run_dir).unwrap_or_else(|| panic!("{n} not running")));
+            for pid in children.into_iter().chain([sup.id() as i32]) {
+                kill(pid, libc::SIGTERM);
+            }
+        }
+    }
     let o = sup.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
 }
@@ -194,16 +212,16 @@ fn killed_overlapped_run_resumes_bit_for_bit_past_a_damaged_checkpoint() {
     killed_run_resumes_exactly(true, true);
 }
 
-#[test]
-fn clean_shutdown_checkpoints_the_current_step_and_resumes_exactly() {
-    let dir = scratch("shutdown");
+/// Stop a run, check that it checkpointed the current step in both learner and world, resume it.
+fn clean_shutdown_resumes_exactly(name: &str, how: Stop) {
+    let dir = scratch(name);
     // No periodic checkpoints: only the one the shutdown writes.
-    let cfg = config(&dir, "shutdown", false, "[checkpoint]\nevery = 0");
-    let reference = reference(&dir, &cfg, "shutdown");
+    let cfg = config(&dir, name, false, "[checkpoint]\nevery = 0");
+    let reference = reference(&dir, &cfg, name);
     let out = dir.join("runs");
     let sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
-    let run_dir = out.join("shutdown/5");
-    interrupt_after_evaluations(&run_dir, 2, sup);
+    let run_dir = out.join(name).join("5");
+    interrupt_after_evaluations(&run_dir, 2, sup, how);
     let steps = list_steps(&run_dir, Part::Learner);
     assert_eq!(steps.len(), 1, "one shutdown checkpoint: {steps:?}");
     assert_eq!(list_steps(&run_dir, Part::Sim), steps, "the world saved the same step");
@@ -212,6 +230,18 @@ fn clean_shutdown_checkpoints_the_current_step_and_resumes_exactly() {
     assert!(stderr(&r).contains(&format!("from step {}", steps[0])), "{}", stderr(&r));
     assert_same_as(&run_dir, &reference);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn clean_shutdown_checkpoints_the_current_step_and_resumes_exactly() {
+    clean_shutdown_resumes_exactly("shutdown", Stop::Supervisor);
+}
+
+/// The children leave the stopping to the supervisor, so a signal to every process (a Slurm cancel or
+/// preemption) is the same clean shutdown, not a sim-proc that exits before saving the world's state.
+#[test]
+fn signalling_every_process_at_once_is_a_clean_shutdown() {
+    clean_shutdown_resumes_exactly("shutdown-all", Stop::EveryProcess);
 }
 
 #[test]
@@ -298,7 +328,7 @@ fn interrupted_method_resumes_exactly(method: &str) {
     let out = dir.join("runs");
     let sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
     let run_dir = out.join(&name).join("5");
-    interrupt_after_evaluations(&run_dir, 2, sup);
+    interrupt_after_evaluations(&run_dir, 2, sup, Stop::Supervisor);
     assert!(run_dir.join("interrupted.safetensors").exists(), "{method}: no weights saved at the interruption");
     let r = run(&["run", "--resume", run_dir.to_str().unwrap(), "--quiet"], &[]);
     assert!(r.status.success(), "{method}: resumed run failed: {}", stderr(&r));

@@ -6,13 +6,13 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 mod support;
 use support::slurm::Cluster;
 use support::{deterministic_columns, scratch, streamrl};
 
-const STEPS: u64 = 6000;
+const STEPS: u64 = 8000;
 const EVERY: u64 = 1000;
 const METHODS: [&str; 2] = ["obgd", "adaptive-obgd"];
 
@@ -51,23 +51,55 @@ fn eval_rows(run: &Path) -> usize {
 
 /// The Slurm state of one array task (empty once it left the queue).
 fn task_state(cluster: &Cluster, id: &str) -> String {
-    let out = cluster.command("squeue").args(["--noheader", "--array", "--format=%i %T %r"]).output().unwrap();
+    let out = cluster.command("squeue").args(["--noheader", "--array", "--format=%i %T %A %r"]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     text.lines().find(|l| l.split_whitespace().next() == Some(id)).unwrap_or_default().to_string()
 }
 
-/// A requeued task waits out Slurm's requeue delay (BeginTime, two minutes) unless told to start now.
-fn start_now(cluster: &Cluster, id: &str) {
-    let t0 = Instant::now();
-    loop {
-        let state = task_state(cluster, id);
-        if state.contains("PENDING") && state.contains("BeginTime") {
-            cluster.run("scontrol", &["update", &format!("JobId={id}"), "StartTime=now"]);
-            return;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(120), "{id} was not requeued: {state:?}");
-        std::thread::sleep(Duration::from_millis(100));
+/// A requeued task waits out Slurm's requeue delay (BeginTime, two minutes) unless told to start now,
+/// which the sweep loop does as soon as Slurm allows it, without holding up the loop's other checks.
+struct Restart {
+    id: String,
+    asked: Instant,
+    /// The second at which the task was first seen pending after its requeue.
+    pending_since: Option<u64>,
+}
+
+impl Restart {
+    fn new(id: String) -> Self {
+        Restart { id, asked: Instant::now(), pending_since: None }
     }
+
+    /// Start the task now if it may start (true when done). Not before its last attempt has ended
+    /// (its slurmstepd gone) and a second has passed since it was seen pending: slurmd revokes the
+    /// job's credential at the requeue, with a time in whole seconds, and refuses a launch whose
+    /// credential is not newer ("Job credential revoked"; the task then leaves the queue).
+    fn try_start(&mut self, cluster: &Cluster) -> bool {
+        let now = SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).unwrap().as_secs();
+        let state = task_state(cluster, &self.id);
+        assert!(self.asked.elapsed() < Duration::from_secs(120), "{} was not requeued: {state:?}", self.id);
+        if !(state.contains("PENDING") && state.contains("BeginTime")) {
+            return false;
+        }
+        let since = *self.pending_since.get_or_insert(now);
+        let job = state.split_whitespace().nth(2).unwrap_or_default();
+        if now <= since || slurmstepd_of(job) {
+            return false;
+        }
+        cluster.run("scontrol", &["update", &format!("JobId={}", self.id), "StartTime=now"]);
+        eprintln!("started {} again", self.id);
+        true
+    }
+}
+
+/// Whether a slurmstepd of job `job` (Slurm's numeric id) is running.
+fn slurmstepd_of(job: &str) -> bool {
+    let needle = format!("[{job}.");
+    std::fs::read_dir("/proc").unwrap().flatten().any(|e| {
+        std::fs::read(e.path().join("cmdline")).is_ok_and(|c| {
+            String::from_utf8_lossy(&c).starts_with("slurmstepd: ") && String::from_utf8_lossy(&c).contains(&needle)
+        })
+    })
 }
 
 #[test]
@@ -138,6 +170,7 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
     let (requeued, signalled) = (remote.join(&runs[0]), remote.join(&runs[1]));
     let (mut did_requeue, mut did_signal) = (false, false);
     let mut seen: BTreeSet<&str> = BTreeSet::new();
+    let mut restarts: Vec<Restart> = Vec::new();
     loop {
         // Run directories only move forward: what was complete before --status must be complete in
         // it, and what it calls complete must be complete after it.
@@ -186,24 +219,24 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
             }
         }
         if !did_requeue
-            && common::resume::newest_valid(&requeued).step.is_some_and(|k| k >= 2000)
+            && common::resume::newest_valid(&requeued).step.is_some_and(|k| k >= 1000)
             && !complete(&requeued)
         {
-            // A requeue (as a preemption would): every process of the job gets SIGTERM at once.
+            // A requeue (as a preemption would): every process of the job gets SIGTERM at once; the
+            // children pass theirs on to the supervisor, which stops the run cleanly.
             cluster.run("scontrol", &["requeue", &format!("{a}_0")]);
             eprintln!("{:.1}s: requeued {a}_0", t0.elapsed().as_secs_f64());
-            start_now(&cluster, &format!("{a}_0"));
-            eprintln!("{:.1}s: started {a}_0 again", t0.elapsed().as_secs_f64());
+            restarts.push(Restart::new(format!("{a}_0")));
             did_requeue = true;
         }
-        if !did_signal && eval_rows(&signalled) >= 3 && !complete(&signalled) {
+        if !did_signal && eval_rows(&signalled) >= 2 && !complete(&signalled) {
             // What `--signal=B:USR1@…` sends before the time limit: the batch shell alone.
             cluster.run("scancel", &["--batch", "--signal=USR1", &format!("{a}_1")]);
             eprintln!("{:.1}s: sent USR1 to {a}_1", t0.elapsed().as_secs_f64());
-            start_now(&cluster, &format!("{a}_1"));
-            eprintln!("{:.1}s: started {a}_1 again", t0.elapsed().as_secs_f64());
+            restarts.push(Restart::new(format!("{a}_1")));
             did_signal = true;
         }
+        restarts.retain_mut(|r| !r.try_start(&cluster));
         if runs.iter().all(|r| complete(&remote.join(r))) && task_state(&cluster, &format!("{b}_0")).is_empty() {
             break;
         }
@@ -222,22 +255,23 @@ fn a_sweep_on_slurm_survives_requeues_reports_its_status_and_matches_the_local_s
     let (stdout, _) = streamrl_ok(&cluster, &dir, &["sweep", "tiny.toml", "--out", "cluster-out", "--status"]);
     assert!(stdout.starts_with("4 runs: 4 complete\n"), "{stdout}");
 
-    // Both interrupted runs resumed from a checkpoint (not from scratch); the signalled one from the
-    // checkpoint of its clean shutdown.
-    let attempts = |run: &Path| {
+    // Both interrupted runs stopped cleanly and resumed from the checkpoint of that clean shutdown
+    // (not from a periodic one, nor from scratch): the signalled one because only its batch shell was
+    // signalled, the requeued one although Slurm signalled each of its processes at once.
+    for run in [&requeued, &signalled] {
         let log = std::fs::read_to_string(run.join("logs/learner-proc.log")).unwrap();
-        log.lines().filter(|l| l.starts_with("==== streamrl: attempt")).map(str::to_string).collect::<Vec<_>>()
-    };
-    let resumed = attempts(&requeued);
-    assert!(resumed.len() == 2 && resumed[1].contains("resuming at step "), "{resumed:?}");
-    let log = std::fs::read_to_string(signalled.join("logs/learner-proc.log")).unwrap();
-    let clean: u64 = log
-        .split("clean shutdown at update ")
-        .nth(1)
-        .and_then(|r| r.split(';').next()?.parse().ok())
-        .unwrap_or_else(|| panic!("no clean shutdown in {}:\n{log}", signalled.display()));
-    let resumed = attempts(&signalled);
-    assert!(resumed.len() == 2 && resumed[1].contains(&format!("resuming at step {clean},")), "{resumed:?}");
+        let clean: u64 = log
+            .split("clean shutdown at update ")
+            .nth(1)
+            .and_then(|r| r.split(';').next()?.parse().ok())
+            .unwrap_or_else(|| panic!("no clean shutdown in {}:\n{log}", run.display()));
+        let attempts: Vec<_> = log.lines().filter(|l| l.starts_with("==== streamrl: attempt")).collect();
+        assert!(
+            attempts.len() == 2 && attempts[1].contains(&format!("resuming at step {clean},")),
+            "{}: {attempts:?}",
+            run.display()
+        );
+    }
     let outs: String = std::fs::read_dir(remote.join("slurm"))
         .unwrap()
         .map(|e| e.unwrap().path())

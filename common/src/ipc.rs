@@ -641,6 +641,37 @@ pub fn termination_flag() -> std::sync::Arc<AtomicBool> {
     flag
 }
 
+/// [`termination_flag`] for a process its supervisor (process `supervisor`) started: only the
+/// supervisor stops it. A SIGTERM/SIGINT from the supervisor, or one that arrives after the supervisor
+/// died ([`die_with_parent`]), sets the flag. One from anyone else is passed on to the supervisor and
+/// otherwise ignored: a batch system that signals every process of a job at once (a Slurm cancel,
+/// requeue or preemption), or a user who kills one child, then gets the whole run's clean shutdown, in
+/// which learner-proc stops first and sim-proc saves the world's state at the same step
+/// (docs/architecture.md, "Stopping"). A sim-proc that stopped on its own signal would leave no
+/// checkpoint to resume from but the last periodic one.
+pub fn supervised_termination_flag(supervisor: u32) -> std::sync::Arc<AtomicBool> {
+    let flag = std::sync::Arc::new(AtomicBool::new(false));
+    let supervisor = supervisor as libc::pid_t;
+    for sig in [libc::SIGTERM, libc::SIGINT] {
+        let flag = flag.clone();
+        let action = move |info: &libc::siginfo_t| {
+            // SAFETY: si_pid is set for signals sent by kill() and by the kernel's parent-death signal.
+            let from = unsafe { info.si_pid() };
+            // SAFETY: getppid and kill are async-signal-safe; kill only sends a signal.
+            let orphaned = unsafe { libc::getppid() } != supervisor;
+            if from == supervisor || orphaned {
+                flag.store(true, Ordering::SeqCst);
+            } else {
+                unsafe { libc::kill(supervisor, sig) };
+            }
+        };
+        // SAFETY: the action only reads its argument, stores an atomic and calls async-signal-safe
+        // functions. Registering can only fail for forbidden signals; these two are allowed.
+        let _ = unsafe { signal_hook_registry::register_sigaction(sig, action) };
+    }
+    flag
+}
+
 /// Ask the kernel to send SIGTERM to this process when its parent (the supervisor) dies, so a killed
 /// supervisor never leaves children behind.
 pub fn die_with_parent() {

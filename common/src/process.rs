@@ -32,6 +32,10 @@ pub struct ProcArgs {
     /// files back to it).
     #[arg(long)]
     pub resume_step: Option<u64>,
+    /// The supervisor's process id: only the supervisor stops this process; a termination signal
+    /// from anyone else is passed on to it (see [`crate::ipc::supervised_termination_flag`]).
+    #[arg(long, hide = true)]
+    pub supervisor: Option<u32>,
     /// Speak this protocol version instead of ours (only to test that peers refuse it).
     #[arg(long, hide = true)]
     pub protocol_version: Option<u32>,
@@ -48,6 +52,15 @@ impl ProcArgs {
         match &self.namespace {
             Some(id) => Namespace::named(id),
             None => Namespace::for_run_dir(&self.run_dir),
+        }
+    }
+
+    /// The flag every wait loop checks, set by a termination request: from the supervisor only when
+    /// there is one (`--supervisor`), else from anyone.
+    pub fn termination_flag(&self) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+        match self.supervisor {
+            Some(pid) => crate::ipc::supervised_termination_flag(pid),
+            None => crate::ipc::termination_flag(),
         }
     }
 

@@ -16,7 +16,7 @@ use sim_proc::external::{self, ExternalWorld};
 /// The process's main loop; its exit code.
 pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
-    let stop = ipc::termination_flag();
+    let stop = args.termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
     let mut evaluator = if cfg.task.name == TaskName::External {
         let link = ExternalWorld::connect(

@@ -19,7 +19,7 @@ use learner_proc::stream::{LearnerCheckpoint, LearnerStream, StreamError};
 /// The process's main loop; its exit code.
 pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
-    let stop = ipc::termination_flag();
+    let stop = args.termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
     let (obs_dim, act_dim) = cfg.task.dims();
     let mut stream = LearnerStream::new(&cfg, obs_dim, act_dim)?;

@@ -18,7 +18,7 @@ use sim_proc::stream::{Advance, SimCheckpoint, TrainingWorld};
 /// The process's main loop; its exit code.
 pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
-    let stop = ipc::termination_flag();
+    let stop = args.termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
     let episodes_path = args.run_dir.join("episodes.csv");
     let episodes = match args.resume_step {
