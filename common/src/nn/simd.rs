@@ -98,9 +98,9 @@ impl Isa {
         Isa::Portable
     }
 
-    /// Whether this CPU can run `self`.
+    /// Whether this CPU can run `self` (detected once per process).
     pub fn is_supported(self) -> bool {
-        self.level() <= Self::best_supported().level()
+        self.level() <= Self::detect().level()
     }
 
     /// Rank: [`PORTABLE`] < [`AVX2`] < [`AVX512`].
@@ -130,9 +130,25 @@ pub fn cpu_model() -> String {
     }
 }
 
+/// What a [`multiversion!`](crate::multiversion) function does when asked for an ISA this CPU lacks:
+/// a programming error (a run's ISA is checked when its config is loaded, [`Isa::checked`]), so it
+/// stops instead of executing instructions the CPU does not have.
+#[cold]
+#[inline(never)]
+pub fn unsupported(isa: Isa) -> ! {
+    panic!(
+        "kernels asked to run {} code, which this CPU ({}) does not support (best: {})",
+        isa.name(),
+        cpu_model(),
+        Isa::detect().name()
+    )
+}
+
 /// Define `fn $name(isa: Isa, args..)` that runs `$imp::<S, generics..>(args..)` with `S` the
 /// [`Simd`] implementation of the requested ISA, inside a function compiled with that ISA's target
-/// features. `$imp` (and everything it calls) must be `#[inline(always)]`.
+/// features. `$imp` (and everything it calls) must be `#[inline(always)]`. The function checks `isa`
+/// against the CPU's (cached) detection itself, so it is sound whatever `Isa` a caller builds; an
+/// unsupported one panics ([`unsupported`]).
 ///
 /// ```ignore
 /// multiversion!(pub fn axpy[](y: &mut [f32], a: f32, x: &[f32]) -> () = axpy_impl[]);
@@ -159,12 +175,12 @@ macro_rules! multiversion {
                     $imp::<$crate::nn::simd::Avx2, $($ga)*>($($arg),*)
                 }
                 match isa {
-                    // SAFETY: an `Isa` above `Portable` is only produced by detection on this CPU
-                    // (`Isa::detect`) or checked with `Isa::is_supported` by whoever builds one.
-                    $crate::nn::simd::Isa::Avx512 => return unsafe { avx512::<$($ga)*>($($arg),*) },
-                    // SAFETY: as above.
-                    $crate::nn::simd::Isa::Avx2 => return unsafe { avx2::<$($ga)*>($($arg),*) },
                     $crate::nn::simd::Isa::Portable => {}
+                    _ if !isa.is_supported() => $crate::nn::simd::unsupported(isa),
+                    // SAFETY: the CPU has AVX-512 F/VL/BW/DQ and FMA (checked just above).
+                    $crate::nn::simd::Isa::Avx512 => return unsafe { avx512::<$($ga)*>($($arg),*) },
+                    // SAFETY: the CPU has AVX2 and FMA (checked just above).
+                    $crate::nn::simd::Isa::Avx2 => return unsafe { avx2::<$($ga)*>($($arg),*) },
                 }
             }
             #[cfg(not(target_arch = "x86_64"))]
@@ -630,6 +646,22 @@ mod tests {
             S::store(S::rsqrt(v), &mut r[i..]);
             S::store(S::recip(v), &mut q[i..]);
         }
+    }
+
+    /// Asked for code this CPU cannot run, a kernel panics instead of executing it (only checkable on
+    /// a CPU that lacks some ISA; this project's hosts lack AVX-512).
+    #[test]
+    fn an_unsupported_isa_panics_instead_of_running() {
+        let Some(isa) = [Isa::Avx512, Isa::Avx2].into_iter().find(|isa| !isa.is_supported()) else {
+            eprintln!("this CPU supports every ISA: nothing to check");
+            return;
+        };
+        let xs = vec![1.0f32; 64];
+        let (mut r, mut q) = (vec![0.0; 64], vec![0.0; 64]);
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| approx(isa, &xs, &mut r, &mut q)));
+        let message = outcome.expect_err("an unsupported ISA ran");
+        let message = message.downcast_ref::<String>().expect("a formatted panic message");
+        assert!(message.contains(isa.name()) && message.contains("does not support"), "{message}");
     }
 
     #[test]
