@@ -3,6 +3,8 @@
 //! * `ipc`: Step→Action round trips between two real processes with no learning work, in each waiting
 //!   mode (blocking, spin-then-block, spinning).
 //! * `pipeline`: steps/s of one config three-process (lockstep and overlapped) against in-process.
+//! * `bridge`: round trips through the Python bridge to a world without physics, against `ipc`'s
+//!   Rust echo peer in the same mode.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -215,4 +217,97 @@ pub fn pipeline(
 /// Default output directory of benchmark runs.
 pub fn default_out() -> PathBuf {
     PathBuf::from("runs/bench")
+}
+
+/// Round trips of one mode through the Python bridge and, measured right after it, through the Rust
+/// echo peer (µs).
+#[derive(Debug, Clone, Copy)]
+pub struct BridgeResult {
+    /// The bridge.
+    pub bridge: IpcResult,
+    /// The Rust echo peer, the baseline.
+    pub rust: IpcResult,
+}
+
+fn bridge_mode(python: &Path, mode: WaitMode, round_trips: u64, spin_us: u32) -> anyhow::Result<IpcResult> {
+    use sim_proc::external::{ExternalWorld, STARTUP_TIMEOUT};
+    let ns = Namespace::named(&format!("srlbridge{}{}", std::process::id(), mode_name(mode).len()));
+    ns.remove_all()?;
+    let mut world = Command::new(python)
+        .args(["-m", "streamrl_world.null", "--obs", "35", "--act", "12"])
+        .env("STREAMRL_WORLD", "train")
+        .env("STREAMRL_NAMESPACE", &ns.id)
+        .env("STREAMRL_IOX_ROOT", ns.root_dir())
+        .env("STREAMRL_SPIN_US", if mode == WaitMode::Block { 0 } else { spin_us }.to_string())
+        .stdin(Stdio::null())
+        .spawn()
+        .with_context(|| format!("starting {} -m streamrl_world.null", python.display()))?;
+    let waiter = Waiter::new(mode, spin_us);
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let link =
+        ExternalWorld::connect(&ns, "train", waiter, stop, STARTUP_TIMEOUT, common::liveness::Activity::Stepping);
+    let mut link = match link {
+        Ok(l) => l,
+        Err(e) => {
+            let _ = world.kill();
+            let _ = world.wait();
+            return Err(e).context(format!("{} -m streamrl_world.null (pip install ./python)", python.display()));
+        }
+    };
+    let mut rng = common::rng::rng_for(0, common::rng::Role::Sim, 0);
+    link.reset(&mut rng);
+    let action = [0.25f32; 12];
+    let warmup = 2_000u64;
+    let mut hist = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000, 3)?;
+    for i in 0..warmup + round_trips {
+        let t0 = Instant::now();
+        let outcome = link.step(&action);
+        let dt = t0.elapsed();
+        if let Some(e) = link.take_error() {
+            return Err(e.into());
+        }
+        if outcome.terminated || outcome.truncated {
+            bail!("the null world ended an episode");
+        }
+        if i >= warmup {
+            hist.saturating_record((dt.as_nanos() / 100).max(1) as u64);
+        }
+    }
+    drop(link); // asks the world to exit
+    let status = world.wait()?;
+    if !status.success() {
+        bail!("the null world failed: {status}");
+    }
+    ns.remove_all()?;
+    let q = |p: f64| hist.value_at_quantile(p) as f64 / 10.0;
+    Ok(IpcResult { mode, p50: q(0.5), p99: q(0.99), p999: q(0.999), mean: hist.mean() / 10.0 })
+}
+
+/// `streamrl bench bridge`: every mode, the bridge then the Rust baseline, one table.
+pub fn bridge(python: &Path, round_trips: u64, spin_us: u32) -> anyhow::Result<Vec<BridgeResult>> {
+    println!(
+        "WorldRequest -> Step round trip to a Python world without physics (python -m streamrl_world.null), \
+         against the Rust echo peer of `bench ipc`; {round_trips} round trips after 2000 warm-up, µs"
+    );
+    println!(
+        "{:<16} {:>10} {:>10} {:>10} {:>10} {:>14} {:>8}",
+        "mode", "python p50", "python p99", "rust p50", "rust p99", "p50 beyond rust", "ratio"
+    );
+    let mut out = Vec::new();
+    for mode in [WaitMode::Block, WaitMode::SpinThenBlock, WaitMode::Spin] {
+        let bridge = bridge_mode(python, mode, round_trips, spin_us)?;
+        let rust = ipc_mode(mode, round_trips, spin_us)?;
+        println!(
+            "{:<16} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>14.1} {:>8.2}",
+            mode_name(mode),
+            bridge.p50,
+            bridge.p99,
+            rust.p50,
+            rust.p99,
+            bridge.p50 - rust.p50,
+            bridge.p50 / rust.p50
+        );
+        out.push(BridgeResult { bridge, rust });
+    }
+    Ok(out)
 }

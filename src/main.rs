@@ -218,6 +218,20 @@ enum BenchCmd {
         #[arg(long, default_value = "runs/bench")]
         out: PathBuf,
     },
+    /// Round trips through the Python bridge (`python/`) to a world without physics, against the Rust
+    /// echo peer of `bench ipc` in the same mode.
+    Bridge {
+        /// A Python that can import streamrl_world (`pip install ./python`); default: `STREAMRL_PYTHON`,
+        /// else `python3`.
+        #[arg(long)]
+        python: Option<PathBuf>,
+        /// Measured round trips per mode.
+        #[arg(long, default_value_t = 50_000)]
+        round_trips: u64,
+        /// Spin budget of spin-then-block, µs.
+        #[arg(long, default_value_t = 50)]
+        spin_us: u32,
+    },
     /// The echo peer of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer {
@@ -425,6 +439,12 @@ fn real_main(command: Cmd) -> anyhow::Result<()> {
             BenchCmd::Ipc { round_trips, spin_us } => bench::ipc(round_trips, spin_us).map(|_| ()),
             BenchCmd::Pipeline { config, steps, repeats, with_eval, out } => {
                 bench::pipeline(&config, steps, repeats, with_eval, &out).map(|_| ())
+            }
+            BenchCmd::Bridge { python, round_trips, spin_us } => {
+                let python = python
+                    .or_else(|| std::env::var_os("STREAMRL_PYTHON").map(PathBuf::from))
+                    .unwrap_or_else(|| PathBuf::from("python3"));
+                bench::bridge(&python, round_trips, spin_us).map(|_| ())
             }
             BenchCmd::IpcPeer { namespace, mode, spin_us } => {
                 bench::ipc_peer(&namespace, bench::parse_mode(&mode)?, spin_us)

@@ -229,3 +229,23 @@ fn a_world_of_humanoid_sizes_fits_the_wire() {
     assert_eq!(rows, 2, "evaluations at 0 and 2500");
     no_leftovers(&run_dir);
 }
+
+/// `streamrl bench bridge` runs its three modes through the real bridge and prints a row for each
+/// (the numbers themselves are a benchmark, reported by hand in README "Your own world").
+#[test]
+fn the_bridge_benchmark_measures_every_mode() {
+    let Some(py) = python() else { return };
+    let out = Command::new(streamrl())
+        .args(["bench", "bridge", "--python", &py, "--round-trips", "300"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("running streamrl bench bridge");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    for mode in ["block", "spin-then-block", "spin"] {
+        let row =
+            stdout.lines().find(|l| l.split_whitespace().next() == Some(mode)).unwrap_or_else(|| panic!("{stdout}"));
+        let numbers: Vec<f64> = row.split_whitespace().skip(1).map(|x| x.parse().unwrap()).collect();
+        assert!(numbers.len() == 6 && numbers[..4].iter().all(|&x| x > 0.0), "{row}");
+    }
+}
