@@ -25,6 +25,10 @@ pub enum Isa {
     Avx512,
 }
 
+/// Environment variable capping [`Isa::detect`]: the process acts as if the CPU supported nothing
+/// above the ISA it names (`portable`, `avx2`), so what a lesser CPU does can be tested on any host.
+pub const ISA_CAP_VAR: &str = "STREAMRL_ISA_CAP";
+
 /// Rank of [`Isa::Portable`] in [`Isa::level`].
 pub const PORTABLE: u8 = 0;
 /// Rank of [`Isa::Avx2`].
@@ -69,14 +73,31 @@ impl Isa {
         if self.is_supported() {
             Ok(self)
         } else {
-            Err(IsaUnsupported { wanted: self, best: Self::best_supported(), cpu: cpu_model() })
+            let mut cpu = cpu_model();
+            if let Ok(cap) = std::env::var(ISA_CAP_VAR) {
+                cpu.push_str(&format!(", capped at {cap} by {ISA_CAP_VAR}"));
+            }
+            Err(IsaUnsupported { wanted: self, best: Self::detect(), cpu })
         }
     }
 
-    /// The best ISA this CPU supports: for benchmarks and kernel tests, never for a run's numbers.
+    /// The best ISA this CPU supports (no higher than [`ISA_CAP_VAR`] says, when set): for benchmarks
+    /// and kernel tests, never for a run's numbers.
     pub fn detect() -> Isa {
         static DETECTED: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
-        *DETECTED.get_or_init(Self::best_supported)
+        *DETECTED.get_or_init(|| {
+            let best = Self::best_supported();
+            match std::env::var(ISA_CAP_VAR) {
+                Err(_) => best,
+                Ok(cap) => {
+                    let cap = [Isa::Portable, Isa::Avx2, Isa::Avx512]
+                        .into_iter()
+                        .find(|i| i.name() == cap)
+                        .unwrap_or_else(|| panic!("{ISA_CAP_VAR}={cap:?}: expected portable, avx2 or avx512"));
+                    if cap.level() < best.level() { cap } else { best }
+                }
+            }
+        })
     }
 
     /// The best ISA the CPU supports.
@@ -648,14 +669,26 @@ mod tests {
         }
     }
 
-    /// Asked for code this CPU cannot run, a kernel panics instead of executing it (only checkable on
-    /// a CPU that lacks some ISA; this project's hosts lack AVX-512).
+    /// Asked for code this CPU cannot run, a kernel panics instead of executing it. Checked in a
+    /// process of its own whose detection is capped at the portable code ([`ISA_CAP_VAR`]), so that
+    /// it holds on any host.
     #[test]
     fn an_unsupported_isa_panics_instead_of_running() {
-        let Some(isa) = [Isa::Avx512, Isa::Avx2].into_iter().find(|isa| !isa.is_supported()) else {
-            eprintln!("this CPU supports every ISA: nothing to check");
+        let name = "nn::simd::tests::an_unsupported_isa_panics_instead_of_running";
+        if std::env::var_os(ISA_CAP_VAR).is_none() {
+            let out = std::process::Command::new(std::env::current_exe().unwrap())
+                .args(["--exact", name, "--nocapture", "--test-threads", "1"])
+                .env(ISA_CAP_VAR, "portable")
+                .output()
+                .unwrap();
+            let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+            assert!(out.status.success() && text.contains("1 passed"), "{text}");
             return;
-        };
+        }
+        assert_eq!(Isa::detect(), Isa::Portable, "{ISA_CAP_VAR} caps detection");
+        let err = Isa::Avx2.checked().expect_err("avx2 is beyond the cap");
+        assert!(err.to_string().contains(ISA_CAP_VAR), "{err}");
+        let isa = Isa::Avx2;
         let xs = vec![1.0f32; 64];
         let (mut r, mut q) = (vec![0.0; 64], vec![0.0; 64]);
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| approx(isa, &xs, &mut r, &mut q)));
