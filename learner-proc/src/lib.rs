@@ -7,6 +7,8 @@
 //! * [`normalize`]: optional observation normalisation and reward scaling.
 //! * [`network`]: one network's state, deferred step and forward cache; [`kernels`]: the fused loops.
 //! * [`partner`]: the second thread.
+//! * [`reference`]: a plain f64 learner, one function per equation of `docs/`, that the tests hold
+//!   [`StreamLearner`] to.
 //! * [`stream`]: the lockstep stream bookkeeping around the learner (shared by the binary and the
 //!   in-process runner).
 
@@ -23,6 +25,7 @@ pub mod obgd;
 pub mod partner;
 pub mod ppo;
 pub mod ppo_stream;
+pub mod reference;
 pub mod stream;
 pub mod stream_ac;
 

@@ -204,7 +204,7 @@ impl Network {
         &self.slots[slot].acts
     }
 
-    fn find(&self, input: &[f32]) -> Option<usize> {
+    pub(crate) fn find(&self, input: &[f32]) -> Option<usize> {
         (0..2).find(|&s| {
             let slot = &self.slots[s];
             slot.valid && slot.version == self.state.version && same_bits(&slot.acts.input, input)

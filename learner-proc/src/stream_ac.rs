@@ -594,6 +594,14 @@ impl StreamLearner {
         })
     }
 
+    /// Test hook of the reference comparison (`crate::reference`): the action mean and log-std the
+    /// last [`Self::act`] sampled from, read from its cached forward pass (nothing is applied).
+    #[cfg(test)]
+    pub(crate) fn last_act_policy(&self) -> (&[f32], &[f32]) {
+        let slot = self.actor.find(&self.buf.act_input).expect("act's forward pass is cached");
+        self.actor.head(slot)
+    }
+
     /// Test hook, a test of the learning tests: from now on the policy steps on `−δ` (its advantage
     /// estimate flipped; the critic is untouched), which must make learning fail. Never used outside tests.
     #[doc(hidden)]
