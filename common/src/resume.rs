@@ -22,7 +22,8 @@ use serde::de::DeserializeOwned;
 /// First bytes of every state file.
 pub const MAGIC: &[u8; 8] = b"STRLSTAT";
 /// Version of the header and of the parts' layouts; bump it when a state struct changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: the learner part lost its test-only `delta_sign`.
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER_LEN: usize = 40;
 
 /// Which process's state a file holds.

@@ -97,8 +97,6 @@ pub struct StreamLearnerState {
     pub reward_scale: Option<RewardScaler>,
     /// Updates done.
     pub steps: u64,
-    /// Test hook state (see [`StreamLearner::negate_delta_for_testing`]).
-    pub delta_sign: f32,
 }
 
 /// The streaming learner of one run.
@@ -485,7 +483,6 @@ impl StreamLearner {
             obs_norm: self.obs_norm.clone(),
             reward_scale: self.reward_scale.clone(),
             steps: self.steps,
-            delta_sign: self.delta_sign,
         }
     }
 
@@ -509,7 +506,6 @@ impl StreamLearner {
         self.obs_norm = s.obs_norm;
         self.reward_scale = s.reward_scale;
         self.steps = s.steps;
-        self.delta_sign = s.delta_sign;
         self.prepared = None;
         self.critic_owed = None;
         Ok(())
@@ -603,7 +599,8 @@ impl StreamLearner {
     }
 
     /// Test hook, a test of the learning tests: from now on the policy steps on `−δ` (its advantage
-    /// estimate flipped; the critic is untouched), which must make learning fail. Never used outside tests.
+    /// estimate flipped; the critic is untouched), which must make learning fail. Never used outside tests,
+    /// and not part of [`StreamLearnerState`]: a restored learner steps on `δ` again.
     #[doc(hidden)]
     pub fn negate_delta_for_testing(&mut self) {
         self.delta_sign = -self.delta_sign;
