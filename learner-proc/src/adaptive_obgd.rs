@@ -35,7 +35,7 @@ impl AdaptiveObGd {
         let b2 = self.beta2 as f64;
         let bias_correction = 1.0 - libm::pow(b2, self.counter as f64);
         AdaptiveCoeffs {
-            gl: self.base.trace_decay(),
+            trace_decay: self.base.trace_decay(),
             delta,
             beta2: self.beta2,
             one_minus_beta2: (1.0 - b2) as f32,

@@ -8,7 +8,7 @@
 //!   products read it;
 //! * **pass B** (backward): the gradient row `ga_i·x` is folded straight into the eligibility trace (and
 //!   AdaptiveObGD's second moment), the step-size norm is accumulated, and `Wᵀga` for the layer below
-//!   is formed from the same rows ([`trace_rows_sgd`], [`trace_rows_adaptive`]). The gradient itself is
+//!   is formed from the same rows ([`trace_rows_obgd`], [`trace_rows_adaptive`]). The gradient itself is
 //!   never stored.
 //!
 //! Element-wise results never depend on where an element sits (a tail is a zero-padded vector), so
@@ -52,21 +52,21 @@ fn stc<S: Simd, const FULL: bool>(v: S::V, s: &mut [f32], j: usize) {
 /// One vector column `j` of a four-row block of the ObGD pass B.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn block4_sgd<S: Simd, const FULL: bool, const GX: bool>(
+fn block4_obgd<S: Simd, const FULL: bool, const GX: bool>(
     z: &mut [&mut [f32]; 4],
     w: &[&[f32]; 4],
     g: &[S::V; 4],
     x: &[f32],
     gx: &mut [f32],
     j: usize,
-    glv: S::V,
+    decay_v: S::V,
     acc: &mut S::V,
 ) {
     let xv = ldc::<S, FULL>(x, j);
-    let z0 = S::fma(glv, ldc::<S, FULL>(z[0], j), S::mul(g[0], xv));
-    let z1 = S::fma(glv, ldc::<S, FULL>(z[1], j), S::mul(g[1], xv));
-    let z2 = S::fma(glv, ldc::<S, FULL>(z[2], j), S::mul(g[2], xv));
-    let z3 = S::fma(glv, ldc::<S, FULL>(z[3], j), S::mul(g[3], xv));
+    let z0 = S::fma(decay_v, ldc::<S, FULL>(z[0], j), S::mul(g[0], xv));
+    let z1 = S::fma(decay_v, ldc::<S, FULL>(z[1], j), S::mul(g[1], xv));
+    let z2 = S::fma(decay_v, ldc::<S, FULL>(z[2], j), S::mul(g[2], xv));
+    let z3 = S::fma(decay_v, ldc::<S, FULL>(z[3], j), S::mul(g[3], xv));
     stc::<S, FULL>(z0, z[0], j);
     stc::<S, FULL>(z1, z[1], j);
     stc::<S, FULL>(z2, z[2], j);
@@ -92,17 +92,17 @@ fn rows4(v: &mut [f32], i: usize, n: usize) -> [&mut [f32]; 4] {
 }
 
 #[inline(always)]
-fn trace_rows_sgd_gx<S: Simd, const GX: bool>(
+fn trace_rows_obgd_gx<S: Simd, const GX: bool>(
     w: &[f32],
     z: &mut [f32],
     ga: &[f32],
     x: &[f32],
-    gl: f32,
+    trace_decay: f32,
     gx: &mut [f32],
 ) -> f64 {
     let n = x.len();
     let rows = ga.len();
-    let glv = S::splat(gl);
+    let decay_v = S::splat(trace_decay);
     let zero = S::splat(0.0);
     let mut total = 0.0f64;
     let mut acc = zero;
@@ -115,11 +115,11 @@ fn trace_rows_sgd_gx<S: Simd, const GX: bool>(
         let g = [S::splat(ga[i]), S::splat(ga[i + 1]), S::splat(ga[i + 2]), S::splat(ga[i + 3])];
         let mut j = 0;
         while j + S::LANES <= n {
-            block4_sgd::<S, true, GX>(&mut zr, &wr, &g, x, gx, j, glv, &mut acc);
+            block4_obgd::<S, true, GX>(&mut zr, &wr, &g, x, gx, j, decay_v, &mut acc);
             j += S::LANES;
         }
         if j < n {
-            block4_sgd::<S, false, GX>(&mut zr, &wr, &g, x, gx, j, glv, &mut acc);
+            block4_obgd::<S, false, GX>(&mut zr, &wr, &g, x, gx, j, decay_v, &mut acc);
         }
         i += 4;
         if i % ROWS_PER_REDUCE == 0 {
@@ -132,7 +132,7 @@ fn trace_rows_sgd_gx<S: Simd, const GX: bool>(
         let gv = S::splat(ga[i]);
         let mut j = 0;
         while j < n {
-            let zn = S::fma(glv, ld::<S>(zr, j), S::mul(gv, ld::<S>(x, j)));
+            let zn = S::fma(decay_v, ld::<S>(zr, j), S::mul(gv, ld::<S>(x, j)));
             st::<S>(zn, zr, j);
             acc = S::add(acc, S::abs(zn));
             if GX {
@@ -147,33 +147,40 @@ fn trace_rows_sgd_gx<S: Simd, const GX: bool>(
 }
 
 #[inline(always)]
-fn trace_rows_sgd_impl<S: Simd>(w: &[f32], z: &mut [f32], ga: &[f32], x: &[f32], gl: f32, gx: &mut [f32]) -> f64 {
+fn trace_rows_obgd_impl<S: Simd>(
+    w: &[f32],
+    z: &mut [f32],
+    ga: &[f32],
+    x: &[f32],
+    trace_decay: f32,
+    gx: &mut [f32],
+) -> f64 {
     let n = x.len();
     let with_gx = !gx.is_empty();
     assert!(w.len() == ga.len() * n && z.len() == w.len() && (!with_gx || gx.len() == n), "trace_rows: shapes");
     gx.fill(0.0);
     if with_gx {
-        trace_rows_sgd_gx::<S, true>(w, z, ga, x, gl, gx)
+        trace_rows_obgd_gx::<S, true>(w, z, ga, x, trace_decay, gx)
     } else {
-        trace_rows_sgd_gx::<S, false>(w, z, ga, x, gl, gx)
+        trace_rows_obgd_gx::<S, false>(w, z, ga, x, trace_decay, gx)
     }
 }
 
 multiversion!(
     /// Pass B of one linear layer for ObGD: `z[i,:] ← γλ·z[i,:] + ga_i·x` (the gradient row is never
     /// stored), returns `Σ|z|` over the layer's weight; if `gx` is not empty it receives `Wᵀga`.
-    pub fn trace_rows_sgd[](w: &[f32], z: &mut [f32], ga: &[f32], x: &[f32], gl: f32, gx: &mut [f32]) -> f64
-        = trace_rows_sgd_impl[]
+    pub fn trace_rows_obgd[](w: &[f32], z: &mut [f32], ga: &[f32], x: &[f32], trace_decay: f32, gx: &mut [f32]) -> f64
+        = trace_rows_obgd_impl[]
 );
 
 #[inline(always)]
-fn trace_vec_sgd_impl<S: Simd>(z: &mut [f32], g: &[f32], gl: f32) -> f64 {
+fn trace_vec_obgd_impl<S: Simd>(z: &mut [f32], g: &[f32], trace_decay: f32) -> f64 {
     assert_eq!(z.len(), g.len());
-    let glv = S::splat(gl);
+    let decay_v = S::splat(trace_decay);
     let mut acc = S::splat(0.0);
     let mut j = 0;
     while j < g.len() {
-        let zn = S::fma(glv, ld::<S>(z, j), ld::<S>(g, j));
+        let zn = S::fma(decay_v, ld::<S>(z, j), ld::<S>(g, j));
         st::<S>(zn, z, j);
         acc = S::add(acc, S::abs(zn));
         j += S::LANES;
@@ -183,11 +190,11 @@ fn trace_vec_sgd_impl<S: Simd>(z: &mut [f32], g: &[f32], gl: f32) -> f64 {
 
 multiversion!(
     /// ObGD trace of a vector tensor (bias, LayerNorm, log-std) with an explicit gradient; returns `Σ|z|`.
-    pub fn trace_vec_sgd[](z: &mut [f32], g: &[f32], gl: f32) -> f64 = trace_vec_sgd_impl[]
+    pub fn trace_vec_obgd[](z: &mut [f32], g: &[f32], trace_decay: f32) -> f64 = trace_vec_obgd_impl[]
 );
 
 #[inline(always)]
-fn apply_sgd_impl<S: Simd>(w: &mut [f32], z: &mut [f32], c: f32, reset: bool) {
+fn apply_obgd_impl<S: Simd>(w: &mut [f32], z: &mut [f32], c: f32, reset: bool) {
     assert_eq!(w.len(), z.len());
     let n = w.len();
     let cv = S::splat(c);
@@ -205,7 +212,7 @@ fn apply_sgd_impl<S: Simd>(w: &mut [f32], z: &mut [f32], c: f32, reset: bool) {
 multiversion!(
     /// Apply a deferred ObGD step element-wise: `w ← w + c·z`, then `z ← 0` if `reset` (docs/algorithms/obgd.md
     /// (O1)–(O5): the trace is reset after the update).
-    pub fn apply_sgd[](w: &mut [f32], z: &mut [f32], c: f32, reset: bool) -> () = apply_sgd_impl[]
+    pub fn apply_obgd[](w: &mut [f32], z: &mut [f32], c: f32, reset: bool) -> () = apply_obgd_impl[]
 );
 
 /// [`RowApply`] of a deferred ObGD step on one weight matrix (its trace slice `z`).
@@ -242,7 +249,7 @@ impl RowApply for SgdRows<'_> {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AdaptiveCoeffs {
     /// γλ.
-    pub gl: f32,
+    pub trace_decay: f32,
     /// The step's TD error δ.
     pub delta: f32,
     /// β2.
@@ -258,11 +265,11 @@ pub struct AdaptiveCoeffs {
 /// Broadcast coefficients.
 #[derive(Clone, Copy)]
 struct AdaptiveV<S: Simd> {
-    gl: S::V,
+    trace_decay: S::V,
     delta: S::V,
     beta2: S::V,
     omb2: S::V,
-    ibc: S::V,
+    inv_bias_correction: S::V,
     eps: S::V,
 }
 
@@ -270,11 +277,11 @@ impl<S: Simd> AdaptiveV<S> {
     #[inline(always)]
     fn new(p: &AdaptiveCoeffs) -> Self {
         Self {
-            gl: S::splat(p.gl),
+            trace_decay: S::splat(p.trace_decay),
             delta: S::splat(p.delta),
             beta2: S::splat(p.beta2),
             omb2: S::splat(p.one_minus_beta2),
-            ibc: S::splat(p.inv_bias_correction),
+            inv_bias_correction: S::splat(p.inv_bias_correction),
             eps: S::splat(p.eps),
         }
     }
@@ -282,10 +289,10 @@ impl<S: Simd> AdaptiveV<S> {
     /// One vector of the trace/moment update: returns (z', v', |z'|/√(v̂'+ε)).
     #[inline(always)]
     fn step(&self, z: S::V, v: S::V, g: S::V) -> (S::V, S::V, S::V) {
-        let zn = S::fma(self.gl, z, g);
+        let zn = S::fma(self.trace_decay, z, g);
         let d = S::mul(self.delta, zn);
         let vn = S::fma(S::mul(self.omb2, d), d, S::mul(self.beta2, v));
-        let r = S::rsqrt(S::fma(vn, self.ibc, self.eps));
+        let r = S::rsqrt(S::fma(vn, self.inv_bias_correction, self.eps));
         (zn, vn, S::mul(S::abs(zn), r))
     }
 }
@@ -445,13 +452,21 @@ multiversion!(
 );
 
 #[inline(always)]
-fn apply_adaptive_impl<S: Simd>(w: &mut [f32], z: &mut [f32], v: &[f32], c: f32, ibc: f32, eps: f32, reset: bool) {
+fn apply_adaptive_impl<S: Simd>(
+    w: &mut [f32],
+    z: &mut [f32],
+    v: &[f32],
+    c: f32,
+    inv_bias_correction: f32,
+    eps: f32,
+    reset: bool,
+) {
     assert!(w.len() == z.len() && w.len() == v.len());
     let n = w.len();
-    let (cv, ibcv, epsv) = (S::splat(c), S::splat(ibc), S::splat(eps));
+    let (cv, inv_bias_correction_v, epsv) = (S::splat(c), S::splat(inv_bias_correction), S::splat(eps));
     let mut j = 0;
     while j < n {
-        let r = S::rsqrt(S::fma(ld::<S>(v, j), ibcv, epsv));
+        let r = S::rsqrt(S::fma(ld::<S>(v, j), inv_bias_correction_v, epsv));
         let t = S::fma(cv, S::mul(ld::<S>(z, j), r), ld::<S>(w, j));
         st::<S>(t, w, j);
         j += S::LANES;
@@ -462,9 +477,9 @@ fn apply_adaptive_impl<S: Simd>(w: &mut [f32], z: &mut [f32], v: &[f32], c: f32,
 }
 
 multiversion!(
-    /// Apply a deferred AdaptiveObGD step element-wise: `w ← w + c·z/√(v·ibc + ε)`, then `z ← 0` if
+    /// Apply a deferred AdaptiveObGD step element-wise: `w ← w + c·z/√(v·inv_bias_correction + ε)`, then `z ← 0` if
     /// `reset` (the second moment is kept, docs/algorithms/obgd.md (O6)–(O10)).
-    pub fn apply_adaptive[](w: &mut [f32], z: &mut [f32], v: &[f32], c: f32, ibc: f32, eps: f32, reset: bool) -> ()
+    pub fn apply_adaptive[](w: &mut [f32], z: &mut [f32], v: &[f32], c: f32, inv_bias_correction: f32, eps: f32, reset: bool) -> ()
         = apply_adaptive_impl[]
 );
 
@@ -479,7 +494,7 @@ pub struct AdaptiveRows<'a> {
     /// `α_eff·δ`.
     pub c: f32,
     /// `1/(1 − β2^t)` of the step that is applied.
-    pub ibc: f32,
+    pub inv_bias_correction: f32,
     /// ε.
     pub eps: f32,
     /// Zero the trace after applying.
@@ -492,7 +507,7 @@ impl RowApply for AdaptiveRows<'_> {
     fn apply<S: Simd>(&mut self, row: usize, j: usize, w: S::V) -> S::V {
         let r = row * self.n..(row + 1) * self.n;
         let (z, v) = (&mut self.z[r.clone()], &self.v[r]);
-        let rs = S::rsqrt(S::fma(ld::<S>(v, j), S::splat(self.ibc), S::splat(self.eps)));
+        let rs = S::rsqrt(S::fma(ld::<S>(v, j), S::splat(self.inv_bias_correction), S::splat(self.eps)));
         let zv = ld::<S>(z, j);
         if self.reset {
             st::<S>(S::splat(0.0), z, j);

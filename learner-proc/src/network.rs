@@ -19,8 +19,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::cbp::Cbp;
 use crate::kernels::{
-    AdamCoeffs, AdamRows, AdaptiveCoeffs, AdaptiveRows, SgdRows, apply_adam_vec, apply_adaptive, apply_rows, apply_sgd,
-    backprop_rows, trace_rows_adaptive, trace_rows_sgd, trace_vec_adaptive, trace_vec_sgd,
+    AdamCoeffs, AdamRows, AdaptiveCoeffs, AdaptiveRows, SgdRows, apply_adam_vec, apply_adaptive, apply_obgd,
+    apply_rows, backprop_rows, trace_rows_adaptive, trace_rows_obgd, trace_vec_adaptive, trace_vec_obgd,
 };
 
 /// A step computed but not yet applied to the weights.
@@ -35,7 +35,7 @@ pub enum Pending {
         /// Episode ended: clear the trace after the update.
         reset: bool,
     },
-    /// AdaptiveObGD: `θ ← θ + c·z/√(v·ibc + ε)`, then `z ← 0` if `reset` (docs/algorithms/obgd.md (O6)–(O10)).
+    /// AdaptiveObGD: `θ ← θ + c·z/√(v·inv_bias_correction + ε)`, then `z ← 0` if `reset` (docs/algorithms/obgd.md (O6)–(O10)).
     Adaptive {
         /// `α_eff·δ`.
         c: f32,
@@ -100,9 +100,9 @@ pub enum StateKind {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TraceRule {
     /// ObGD: `z ← γλ z + g`, norm `Σ|z|`.
-    Sgd {
+    ObGd {
         /// γλ.
-        gl: f32,
+        trace_decay: f32,
     },
     /// AdaptiveObGD, norm `Σ|z/√(v̂+ε)|`.
     Adaptive(AdaptiveCoeffs),
@@ -261,7 +261,7 @@ impl Network {
                     layout.weight_slices_mut(trace).into_iter().zip(fan_in).map(|(z, n)| SgdRows { z, n, c, reset });
                 forward_k(*isa, layout, params, inputs, acts, rows);
             }
-            Pending::Adaptive { c, inv_bias_correction: ibc, eps, reset } => {
+            Pending::Adaptive { c, inv_bias_correction, eps, reset } => {
                 let fan_in: Vec<usize> = layout.layers.iter().map(|l| l.fan_in).collect();
                 let vs = weight_slices(layout, second_moment);
                 let rows = layout
@@ -269,7 +269,7 @@ impl Network {
                     .into_iter()
                     .zip(vs)
                     .zip(fan_in)
-                    .map(|((z, v), n)| AdaptiveRows { z, v, n, c, ibc, eps, reset });
+                    .map(|((z, v), n)| AdaptiveRows { z, v, n, c, inv_bias_correction, eps, reset });
                 forward_k(*isa, layout, params, inputs, acts, rows);
             }
             Pending::Adam(p) => {
@@ -294,7 +294,7 @@ impl Network {
             let r = r.clone();
             match *pending {
                 Pending::None => return,
-                Pending::ObGd { c, reset } => apply_sgd(isa, &mut params[r.clone()], &mut trace[r], c, reset),
+                Pending::ObGd { c, reset } => apply_obgd(isa, &mut params[r.clone()], &mut trace[r], c, reset),
                 Pending::Adaptive { c, inv_bias_correction, eps, reset } => apply_adaptive(
                     isa,
                     &mut params[r.clone()],
@@ -338,11 +338,11 @@ impl Network {
                     apply_rows(*isa, w, r, &mut SgdRows { z, n, c, reset });
                 }
             }
-            Pending::Adaptive { c, inv_bias_correction: ibc, eps, reset } => {
+            Pending::Adaptive { c, inv_bias_correction, eps, reset } => {
                 let vs = weight_slices(layout, second_moment);
                 for (((w, z), v), r) in ws.into_iter().zip(layout.weight_slices_mut(trace)).zip(vs).zip(rows) {
                     let n = w.len() / r;
-                    apply_rows(*isa, w, r, &mut AdaptiveRows { z, v, n, c, ibc, eps, reset });
+                    apply_rows(*isa, w, r, &mut AdaptiveRows { z, v, n, c, inv_bias_correction, eps, reset });
                 }
             }
             Pending::Adam(p) => {
@@ -389,7 +389,9 @@ impl Network {
             let gx: &mut [f32] = if l > 0 { &mut gh[..layer.fan_in] } else { &mut [] };
             let w = &params[layer.weight.clone()];
             norm += match rule {
-                TraceRule::Sgd { gl } => trace_rows_sgd(isa, w, &mut trace[layer.weight.clone()], g, x, gl, gx),
+                TraceRule::ObGd { trace_decay } => {
+                    trace_rows_obgd(isa, w, &mut trace[layer.weight.clone()], g, x, trace_decay, gx)
+                }
                 TraceRule::Adaptive(p) => {
                     let (z, v) = (&mut trace[layer.weight.clone()], &mut second_moment[layer.weight.clone()]);
                     trace_rows_adaptive(isa, w, z, v, g, x, p, gx)
@@ -570,7 +572,7 @@ fn vec_trace(
     g: &[f32],
 ) -> f64 {
     match rule {
-        TraceRule::Sgd { gl } => trace_vec_sgd(isa, &mut trace[range], g, gl),
+        TraceRule::ObGd { trace_decay } => trace_vec_obgd(isa, &mut trace[range], g, trace_decay),
         TraceRule::Adaptive(p) => trace_vec_adaptive(isa, &mut trace[range.clone()], &mut second_moment[range], g, p),
     }
 }

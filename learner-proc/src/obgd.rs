@@ -35,7 +35,7 @@ impl ObGd {
 
     /// The trace rule of pass B.
     pub fn rule(&self) -> TraceRule {
-        TraceRule::Sgd { gl: self.trace_decay() }
+        TraceRule::ObGd { trace_decay: self.trace_decay() }
     }
 
     /// `α_eff = min(α, 1/(κ·δ̄·‖z‖₁))`, written as the code computes it (docs/algorithms/obgd.md (O1)–(O5)).
