@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod evaluate;
+mod figure;
 pub mod gauge;
 pub mod in_process;
 pub mod metrics;

@@ -29,9 +29,9 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use crate::figure::{FONT, register_font};
 use crate::gauge::Gauge;
 use crate::process::Process;
-use crate::report::{FONT, register_font};
 use crate::run_dir::{Overrides, RunDir};
 use crate::supervisor::{self, Observer, Options};
 
