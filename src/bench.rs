@@ -79,6 +79,14 @@ pub struct IpcResult {
     pub mean: f64,
 }
 
+impl IpcResult {
+    /// The percentiles of a histogram of round trips recorded in units of 0.1 µs.
+    fn of(mode: WaitMode, hist: &hdrhistogram::Histogram<u64>) -> Self {
+        let q = |p: f64| hist.value_at_quantile(p) as f64 / 10.0;
+        IpcResult { mode, p50: q(0.5), p99: q(0.99), p999: q(0.999), mean: hist.mean() / 10.0 }
+    }
+}
+
 fn ipc_mode(mode: WaitMode, round_trips: u64, spin_us: u32) -> anyhow::Result<IpcResult> {
     let stop = AtomicBool::new(false);
     let ns = Namespace::named(&format!("srlbench{}{}", std::process::id(), mode_name(mode).len()));
@@ -123,8 +131,7 @@ fn ipc_mode(mode: WaitMode, round_trips: u64, spin_us: u32) -> anyhow::Result<Ip
     }
     drop((steps, actions, node));
     ns.remove_all()?;
-    let q = |p: f64| hist.value_at_quantile(p) as f64 / 10.0;
-    Ok(IpcResult { mode, p50: q(0.5), p99: q(0.99), p999: q(0.999), mean: hist.mean() / 10.0 })
+    Ok(IpcResult::of(mode, &hist))
 }
 
 /// `streamrl bench ipc`: all three modes, one table.
@@ -279,8 +286,7 @@ fn bridge_mode(python: &Path, mode: WaitMode, round_trips: u64, spin_us: u32) ->
         bail!("the null world failed: {status}");
     }
     ns.remove_all()?;
-    let q = |p: f64| hist.value_at_quantile(p) as f64 / 10.0;
-    Ok(IpcResult { mode, p50: q(0.5), p99: q(0.99), p999: q(0.999), mean: hist.mean() / 10.0 })
+    Ok(IpcResult::of(mode, &hist))
 }
 
 /// `streamrl bench bridge`: every mode, the bridge then the Rust baseline, one table.
