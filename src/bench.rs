@@ -237,6 +237,7 @@ pub struct BridgeResult {
 }
 
 fn bridge_mode(python: &Path, mode: WaitMode, round_trips: u64, spin_us: u32) -> anyhow::Result<IpcResult> {
+    use sim_proc::Task;
     use sim_proc::external::{ExternalWorld, STARTUP_TIMEOUT};
     let ns = Namespace::named(&format!("srlbridge{}{}", std::process::id(), mode_name(mode).len()));
     ns.remove_all()?;

@@ -22,8 +22,9 @@ use serde::de::DeserializeOwned;
 /// First bytes of every state file.
 pub const MAGIC: &[u8; 8] = b"STRLSTAT";
 /// Version of the header and of the parts' layouts; bump it when a state struct changes.
-/// 2: the learner part lost its test-only `delta_sign`.
-pub const FORMAT_VERSION: u32 = 2;
+/// 2: the learner part lost its test-only `delta_sign`. 3: the world part's task state is encoded by
+/// the task itself (`sim_proc::TaskState`).
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER_LEN: usize = 40;
 
 /// Which process's state a file holds.

@@ -42,8 +42,7 @@ fn v1_env() -> Env {
         200,
     )
     .expect("quadruped world");
-    Env::from_task(Task::QuadrupedReach(Box::new(task)), TaskName::QuadrupedReach, &ScenarioConfig::default())
-        .expect("quadruped world")
+    Env::from_task(Box::new(task), &ScenarioConfig::default()).expect("quadruped world")
 }
 
 /// Hold-policy control steps, resetting every 200 (the episode length) as training does.
@@ -98,9 +97,9 @@ fn manipulation_env(task: TaskName, build: Build) -> Env {
     let scenario = ScenarioConfig::default();
     let settings = WorldSettings::default();
     let steps = config.max_episode_steps();
-    let built = match (build, task) {
+    let built: Box<dyn Task> = match (build, task) {
         (Build::Task, _) => return Env::new(&config, &scenario).expect("world"),
-        (Build::Impulse, TaskName::PushCube) => Task::PushCube(Box::new(
+        (Build::Impulse, TaskName::PushCube) => Box::new(
             PushCube::with_settings(
                 push_cube::URDF,
                 Path::new(push_cube::URDF_PATH),
@@ -109,8 +108,8 @@ fn manipulation_env(task: TaskName, build: Build) -> Env {
                 steps,
             )
             .expect("world"),
-        )),
-        (Build::Impulse, _) => Task::TransportBox(Box::new(
+        ),
+        (Build::Impulse, _) => Box::new(
             TransportBox::with_settings(
                 transport_box::URDF,
                 Path::new(transport_box::URDF_PATH),
@@ -119,9 +118,9 @@ fn manipulation_env(task: TaskName, build: Build) -> Env {
                 steps,
             )
             .expect("world"),
-        )),
+        ),
     };
-    Env::from_task(built, task, &scenario).expect("world")
+    Env::from_task(built, &scenario).expect("world")
 }
 
 /// Control steps of a manipulation task under `policy`, resetting at episode ends (its registered

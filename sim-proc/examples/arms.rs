@@ -24,6 +24,7 @@
 //!     (qpos, qvel, observation, reward, success and the task's reward terms);
 //!   * `time_hold_steps`: n — µs per control step under the hold policy (best of 3 runs of n steps).
 
+use std::any::Any;
 use std::path::Path;
 
 use common::config::{ScenarioConfig, TaskName};
@@ -62,7 +63,7 @@ fn pose(v: &Value) -> Result<Option<Pose>, Error> {
 }
 
 /// The task's world, with the request's settings.
-fn build(name: TaskName, world: &Value) -> Result<Task, Error> {
+fn build(name: TaskName, world: &Value) -> Result<Box<dyn Task>, Error> {
     let base = match name {
         TaskName::PushCube => push_cube::SOLVER,
         TaskName::TransportBox => transport_box::SOLVER,
@@ -83,20 +84,20 @@ fn build(name: TaskName, world: &Value) -> Result<Task, Error> {
     };
     let steps = name.default_max_episode_steps();
     Ok(match name {
-        TaskName::PushCube => Task::PushCube(Box::new(PushCube::with_settings(
+        TaskName::PushCube => Box::new(PushCube::with_settings(
             push_cube::URDF,
             Path::new(push_cube::URDF_PATH),
             model,
             &settings,
             steps,
-        )?)),
-        _ => Task::TransportBox(Box::new(TransportBox::with_settings(
+        )?),
+        _ => Box::new(TransportBox::with_settings(
             transport_box::URDF,
             Path::new(transport_box::URDF_PATH),
             model,
             &settings,
             steps,
-        )?)),
+        )?),
     })
 }
 
@@ -189,45 +190,41 @@ fn summary(rows: Vec<Value>) -> Value {
     })
 }
 
-fn record(task: &Task, reward: f32, success: bool, fail: bool) -> Value {
-    match task {
-        Task::PushCube(t) => {
-            let obs = t.obs();
-            json!({
-                "qpos": &obs[0..9], "qvel": &obs[9..18], "obs": obs, "reward": reward, "success": success,
-                "fail": fail, "terms": t.reward_terms(), "targets": t.drive_targets(),
-            })
-        }
-        Task::TransportBox(t) => {
-            let obs = t.obs();
-            let terms = t.reward_terms();
-            json!({
-                "qpos": &obs[0..25], "qvel": &obs[25..50], "obs": obs, "reward": reward, "success": success,
-                "fail": fail, "terms": terms, "facing": terms.facing_start_table(), "hand_forces": t.hand_forces(),
-            })
-        }
-        Task::QuadrupedReach(_) | Task::External(_) => Value::Null,
+fn record(task: &dyn Task, reward: f32, success: bool, fail: bool) -> Value {
+    let task = task as &dyn Any;
+    if let Some(t) = task.downcast_ref::<PushCube>() {
+        let obs = t.obs();
+        json!({
+            "qpos": &obs[0..9], "qvel": &obs[9..18], "obs": obs, "reward": reward, "success": success,
+            "fail": fail, "terms": t.reward_terms(), "targets": t.drive_targets(),
+        })
+    } else if let Some(t) = task.downcast_ref::<TransportBox>() {
+        let obs = t.obs();
+        let terms = t.reward_terms();
+        json!({
+            "qpos": &obs[0..25], "qvel": &obs[25..50], "obs": obs, "reward": reward, "success": success,
+            "fail": fail, "terms": terms, "facing": terms.facing_start_table(), "hand_forces": t.hand_forces(),
+        })
+    } else {
+        Value::Null
     }
 }
 
-fn replay(task: &mut Task, episodes: &[Value]) -> Result<Value, Error> {
+fn replay(task: &mut dyn Task, episodes: &[Value]) -> Result<Value, Error> {
     let mut rng = rng_for(0, Role::Sim, 0);
     let mut out = Vec::new();
     for ep in episodes {
-        match task {
-            Task::PushCube(t) => {
-                let options = push_cube::ResetOptions {
-                    qpos: fixed(ep, "qpos")?,
-                    cube_position: pose(ep)?.map(|p| p.translation.into()),
-                    goal: fixed(ep, "goal")?,
-                };
-                t.reset_with(&mut rng, &options);
-            }
-            Task::TransportBox(t) => {
-                let options = transport_box::ResetOptions { qpos: fixed(ep, "qpos")?, box_pose: pose(ep)? };
-                t.reset_with(&mut rng, &options);
-            }
-            Task::QuadrupedReach(_) | Task::External(_) => unreachable!(),
+        let arm = &mut *task as &mut dyn Any;
+        if let Some(t) = arm.downcast_mut::<PushCube>() {
+            let options = push_cube::ResetOptions {
+                qpos: fixed(ep, "qpos")?,
+                cube_position: pose(ep)?.map(|p| p.translation.into()),
+                goal: fixed(ep, "goal")?,
+            };
+            t.reset_with(&mut rng, &options);
+        } else if let Some(t) = arm.downcast_mut::<TransportBox>() {
+            let options = transport_box::ResetOptions { qpos: fixed(ep, "qpos")?, box_pose: pose(ep)? };
+            t.reset_with(&mut rng, &options);
         }
         let mut steps = vec![record(task, 0.0, false, false)];
         for a in ep.get("actions").and_then(Value::as_array).map(Vec::as_slice).unwrap_or_default() {
@@ -237,18 +234,8 @@ fn replay(task: &mut Task, episodes: &[Value]) -> Result<Value, Error> {
                 .iter()
                 .map(|x| x.as_f64().unwrap_or(0.0) as f32)
                 .collect();
-            let (reward, success, fail) = match task {
-                Task::PushCube(t) => {
-                    let r = t.step(&a);
-                    (r.reward, r.success, r.fail)
-                }
-                Task::TransportBox(t) => {
-                    let r = t.step(&a);
-                    (r.reward, r.success, r.fail)
-                }
-                Task::QuadrupedReach(_) | Task::External(_) => unreachable!(),
-            };
-            steps.push(record(task, reward, success, fail));
+            let r = task.step(&a);
+            steps.push(record(task, r.reward, r.success, r.fail));
         }
         out.push(json!({ "steps": steps }));
     }
@@ -281,15 +268,15 @@ fn main() -> Result<(), Error> {
     let name: TaskName = serde_json::from_value(request.get("task").cloned().ok_or("request without `task`")?)?;
     let mut task = build(name, request.get("world").unwrap_or(&Value::Null))?;
     let result = if let Some(n) = request.get("time_hold_steps").and_then(Value::as_u64) {
-        time_hold(&mut Env::from_task(task, name, &ScenarioConfig::default())?, n)
+        time_hold(&mut Env::from_task(task, &ScenarioConfig::default())?, n)
     } else if let Some(p) = request.get("policy") {
-        evaluate(&mut Env::from_task(task, name, &ScenarioConfig::default())?, p)?
+        evaluate(&mut Env::from_task(task, &ScenarioConfig::default())?, p)?
     } else {
         let episodes = request
             .get("episodes")
             .and_then(Value::as_array)
             .ok_or("request without `episodes`, `policy` or `time_hold_steps`")?;
-        replay(&mut task, episodes)?
+        replay(task.as_mut(), episodes)?
     };
     let text = serde_json::to_string(&result)?;
     match args.get(1) {

@@ -28,6 +28,7 @@ use common::nn::{Arch, Isa, PolicyEval, load_checkpoint, log_std_of, sample_gaus
 use common::rng::{Role, rng_for};
 use rapier3d::prelude::*;
 use serde_json::{Value, json};
+use sim_proc::Task;
 use sim_proc::robot::JointModel;
 use sim_proc::tasks::quadruped_reach::{
     self, ACT_DIM, ACTION_SCALE, JOINT_NAMES, QuadrupedReach, RobotState, SOLVER, SOLVER_V1, STANDING_HEIGHT,

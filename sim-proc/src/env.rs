@@ -8,23 +8,10 @@ use common::wire::Phase;
 use crate::error::SimError;
 use crate::robot::JointModel;
 use crate::scenario::{Effects, Scenario};
-use crate::tasks::quadruped_reach::{self, QuadrupedReach, ResetOptions};
-use crate::tasks::{PushCube, Task, TransportBox, push_cube, transport_box};
+use crate::tasks::quadruped_reach::{QuadrupedReach, ResetOptions};
+use crate::tasks::{self, PushCube, Task, TaskState, TransportBox};
 
-/// The result of one control step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StepOutcome {
-    /// The task's normalised dense reward.
-    pub reward: f32,
-    /// The episode ended by success or fail (ManiSkill: `terminated = success | fail`).
-    pub terminated: bool,
-    /// The episode reached its step limit (may coincide with `terminated`).
-    pub truncated: bool,
-    /// The task's success condition holds after this step.
-    pub success: bool,
-    /// The task's fail condition holds after this step (also set if the simulation diverged).
-    pub fail: bool,
-}
+pub use crate::tasks::StepOutcome;
 
 /// One world + task + scenario state.
 ///
@@ -33,7 +20,7 @@ pub struct StepOutcome {
 /// draws only from the rng it is handed, at resets, so equal seeds and actions give bit-identical
 /// trajectories, and every episode starts from the same physics state whatever came before.
 pub struct Env {
-    task: Task,
+    task: Box<dyn Task>,
     scenario: Scenario,
     /// Stream step last set.
     t: u64,
@@ -42,19 +29,6 @@ pub struct Env {
     effects: Effects,
     /// The action that reached the robot in the last step (after the scenario).
     applied: Vec<f32>,
-}
-
-/// The evolving state of one task's world.
-#[derive(Clone, serde::Serialize, serde::Deserialize)]
-pub enum TaskState {
-    /// quadruped-reach.
-    QuadrupedReach(Box<quadruped_reach::QuadrupedReachState>),
-    /// push-cube.
-    PushCube(Box<push_cube::PushCubeState>),
-    /// transport-box.
-    TransportBox(Box<transport_box::TransportBoxState>),
-    /// An external world: its state lives in its own process and is not saved.
-    External,
 }
 
 /// The evolving state of an [`Env`] (serde, for resume checkpoints).
@@ -75,16 +49,9 @@ impl Env {
         Self::with_joint_model(task, scenario, Self::default_joint_model(task.name))
     }
 
-    /// The joint model each task uses by default, chosen by measurement: impulse joints for the
-    /// free-floating quadruped, multibody joints for the fixed-base arms ([`push_cube::JOINT_MODEL`],
-    /// [`transport_box::JOINT_MODEL`]).
+    /// The joint model each task uses by default ([`tasks::default_joint_model`]).
     pub fn default_joint_model(task: TaskName) -> JointModel {
-        match task {
-            TaskName::QuadrupedReach => JointModel::Impulse,
-            TaskName::PushCube => push_cube::JOINT_MODEL,
-            TaskName::TransportBox => transport_box::JOINT_MODEL,
-            TaskName::External => JointModel::Impulse,
-        }
+        tasks::default_joint_model(task)
     }
 
     /// [`Env::new`] with another joint model (kept for comparison).
@@ -93,62 +60,26 @@ impl Env {
         scenario: &ScenarioConfig,
         joint_model: JointModel,
     ) -> Result<Env, SimError> {
-        let steps = task.max_episode_steps();
-        let t = match task.name {
-            TaskName::QuadrupedReach => Task::QuadrupedReach(Box::new(QuadrupedReach::with_robot(
-                quadruped_reach::URDF,
-                std::path::Path::new(quadruped_reach::URDF_PATH),
-                joint_model,
-                steps,
-            )?)),
-            TaskName::PushCube => Task::PushCube(Box::new(PushCube::with_robot(
-                push_cube::URDF,
-                std::path::Path::new(push_cube::URDF_PATH),
-                joint_model,
-                steps,
-            )?)),
-            TaskName::TransportBox => Task::TransportBox(Box::new(TransportBox::with_robot(
-                transport_box::URDF,
-                std::path::Path::new(transport_box::URDF_PATH),
-                joint_model,
-                steps,
-            )?)),
-            TaskName::External => {
-                return Err(SimError::External {
-                    world: "external".into(),
-                    message: "an external world runs in its own process (three-process runs only, not --in-process or evaluate)".into(),
-                });
-            }
-        };
-        Self::from_task(t, task.name, scenario)
+        Self::from_task(tasks::build(task, joint_model)?, scenario)
     }
 
     /// An external world ([`crate::external`]) under `scenario` (action masks and scales only).
     pub fn external(world: crate::external::ExternalWorld, scenario: &ScenarioConfig) -> Result<Env, SimError> {
-        Self::from_task(Task::External(Box::new(world)), TaskName::External, scenario)
+        Self::from_task(Box::new(world), scenario)
     }
 
-    /// The failure an external world's last reset or step kept ([`crate::external::ExternalWorld::take_error`]);
-    /// always `None` for the built-in tasks. Callers check it after each reset and step.
+    /// The failure an external world's last reset or step kept ([`Task::take_error`]); always `None`
+    /// for the built-in tasks. Callers check it after each reset and step.
     pub fn take_error(&mut self) -> Option<SimError> {
-        match &mut self.task {
-            Task::External(w) => w.take_error(),
-            _ => None,
-        }
+        self.task.take_error()
     }
 
     /// Wrap an already built task (e.g. on a custom URDF) with a scenario. Perturbations the task has no
-    /// counterpart for are refused: ground friction and payloads on the arms, goal offsets on
-    /// transport-box (which has no goal).
-    pub fn from_task(task: Task, name: TaskName, scenario: &ScenarioConfig) -> Result<Env, SimError> {
-        let act_dim = match &task {
-            Task::QuadrupedReach(_) => quadruped_reach::ACT_DIM,
-            Task::PushCube(_) => push_cube::ACT_DIM,
-            Task::TransportBox(_) => transport_box::ACT_DIM,
-            Task::External(w) => w.act_dim(),
-        };
-        let scenario = Scenario::new(scenario, name, act_dim)?;
-        scenario.check_supported(&task)?;
+    /// counterpart for are refused ([`Task::supported_perturbations`]).
+    pub fn from_task(task: Box<dyn Task>, scenario: &ScenarioConfig) -> Result<Env, SimError> {
+        let act_dim = task.act_dim();
+        let scenario = Scenario::new(scenario, task.name(), act_dim)?;
+        scenario.check_supported(task.as_ref())?;
         let mut env = Env {
             task,
             active: Vec::new(),
@@ -163,12 +94,7 @@ impl Env {
 
     /// Observation size.
     pub fn obs_dim(&self) -> usize {
-        match &self.task {
-            Task::QuadrupedReach(_) => quadruped_reach::OBS_DIM,
-            Task::PushCube(_) => push_cube::OBS_DIM,
-            Task::TransportBox(_) => transport_box::OBS_DIM,
-            Task::External(w) => w.obs_dim(),
-        }
+        self.task.obs_dim()
     }
 
     /// Action size.
@@ -186,25 +112,13 @@ impl Env {
             self.active.clear();
             self.active.extend(self.scenario.active_at(t));
             self.effects = self.scenario.effects_at(t);
-            match &mut self.task {
-                Task::QuadrupedReach(q) => q.set_effects(&self.effects),
-                Task::PushCube(p) => p.set_effects(&self.effects),
-                Task::TransportBox(b) => b.set_effects(&self.effects),
-                // Masks and scales act on the action in `step`; the world has nothing else to change.
-                Task::External(_) => {}
-            }
+            self.task.set_effects(&self.effects);
         }
     }
 
     /// Everything that changes while the world runs (a resume checkpoint's world part).
     pub fn state(&self) -> EnvState {
-        let task = match &self.task {
-            Task::QuadrupedReach(q) => TaskState::QuadrupedReach(Box::new(q.state())),
-            Task::PushCube(p) => TaskState::PushCube(Box::new(p.state())),
-            Task::TransportBox(b) => TaskState::TransportBox(Box::new(b.state())),
-            Task::External(_) => TaskState::External,
-        };
-        EnvState { t: self.t, applied: self.applied.clone(), task }
+        EnvState { t: self.t, applied: self.applied.clone(), task: self.task.state() }
     }
 
     /// Continue from [`Self::state`] of an Env built from the same config: the scenario's effects at
@@ -219,18 +133,7 @@ impl Env {
             )));
         }
         self.set_stream_step(s.t);
-        match (&mut self.task, &s.task) {
-            (Task::QuadrupedReach(q), TaskState::QuadrupedReach(st)) => q.restore_state(st)?,
-            (Task::PushCube(p), TaskState::PushCube(st)) => p.restore_state(st)?,
-            (Task::TransportBox(b), TaskState::TransportBox(st)) => b.restore_state(st)?,
-            (Task::External(_), _) => {
-                return Err(SimError::State(
-                    "an external world's state lives in its own process; it cannot be restored from a checkpoint"
-                        .into(),
-                ));
-            }
-            _ => return Err(SimError::State("the saved world is of another task".into())),
-        }
+        self.task.restore_state(&s.task)?;
         self.applied.copy_from_slice(&s.applied);
         Ok(())
     }
@@ -257,12 +160,7 @@ impl Env {
 
     /// New episode, in place (no rebuild); random draws (goal, qpos noise, object pose) come from `rng`.
     pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
-        match &mut self.task {
-            Task::QuadrupedReach(q) => q.reset(rng),
-            Task::PushCube(p) => p.reset(rng),
-            Task::TransportBox(b) => b.reset(rng),
-            Task::External(w) => w.reset(rng),
-        }
+        self.task.reset(rng)
     }
 
     /// [`Env::reset`] with the quadruped's overrides (e.g. tip the robot over, or put the goal next to
@@ -272,15 +170,11 @@ impl Env {
     /// # Panics
     /// If the task is not `quadruped-reach` and `options` are not the defaults.
     pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
-        if !matches!(self.task, Task::QuadrupedReach(_)) {
+        if self.quadruped().is_none() {
             assert_eq!(*options, ResetOptions::default(), "quadruped ResetOptions given to another task");
+            return self.task.reset(rng);
         }
-        match &mut self.task {
-            Task::QuadrupedReach(q) => q.reset_with(rng, options),
-            Task::PushCube(p) => p.reset(rng),
-            Task::TransportBox(b) => b.reset(rng),
-            Task::External(w) => w.reset(rng),
-        }
+        self.quadruped_mut().expect("checked above").reset_with(rng, options)
     }
 
     /// One control step: the scenario turns the intended action into the applied one (clip, then mask
@@ -288,47 +182,18 @@ impl Env {
     pub fn step(&mut self, intended_action: &[f32]) -> StepOutcome {
         assert_eq!(intended_action.len(), self.applied.len(), "action length must be act_dim()");
         self.effects.apply_to_action(intended_action, &mut self.applied);
-        let (reward, terminated, truncated, success, fail) = match &mut self.task {
-            Task::QuadrupedReach(q) => {
-                let r = q.step(&self.applied);
-                (r.reward, r.terminated, r.truncated, r.success, r.fail)
-            }
-            Task::PushCube(p) => {
-                let r = p.step(&self.applied);
-                (r.reward, r.terminated, r.truncated, r.success, r.fail)
-            }
-            Task::TransportBox(b) => {
-                let r = b.step(&self.applied);
-                (r.reward, r.terminated, r.truncated, r.success, r.fail)
-            }
-            Task::External(w) => {
-                let r = w.step(&self.applied);
-                (r.reward, r.terminated, r.truncated, r.success, false)
-            }
-        };
-        StepOutcome { reward, terminated, truncated, success, fail }
+        self.task.step(&self.applied)
     }
 
-    /// One control step holding the current drive targets (the task's `hold_targets`): what a world
+    /// One control step holding the current drive targets ([`Task::hold_targets`]): what a world
     /// does while its action is late. Not a transition.
     pub fn hold_targets(&mut self) {
-        match &mut self.task {
-            Task::QuadrupedReach(q) => q.hold_targets(),
-            Task::PushCube(p) => p.hold_targets(),
-            Task::TransportBox(b) => b.hold_targets(),
-            // A world in another process runs its own control loop; nothing to hold from here.
-            Task::External(_) => {}
-        }
+        self.task.hold_targets();
     }
 
     /// The current observation.
     pub fn obs(&self) -> &[f32] {
-        match &self.task {
-            Task::QuadrupedReach(q) => q.obs(),
-            Task::PushCube(p) => p.obs(),
-            Task::TransportBox(b) => b.obs(),
-            Task::External(w) => w.obs(),
-        }
+        self.task.obs()
     }
 
     /// The action that reached the robot in the last step (after clip, mask and scale).
@@ -339,85 +204,62 @@ impl Env {
     /// An action that holds the robot in its rest pose (the quadruped: drive back to standing; the
     /// arms: drive back to the reset keyframe, the Panda's gripper open).
     pub fn hold_action(&self) -> Vec<f32> {
-        match &self.task {
-            Task::QuadrupedReach(q) => q.hold_action().to_vec(),
-            Task::PushCube(p) => p.hold_action().to_vec(),
-            Task::TransportBox(b) => b.hold_action().to_vec(),
-            Task::External(w) => vec![0.0; w.act_dim()],
-        }
+        self.task.hold_action()
     }
 
     /// Base (root link) position, world, m.
     pub fn base_position(&self) -> [f32; 3] {
-        match &self.task {
-            Task::QuadrupedReach(q) => q.base_position(),
-            Task::PushCube(p) => p.base_position(),
-            Task::TransportBox(b) => b.base_position(),
-            Task::External(_) => [0.0; 3],
-        }
+        self.task.base_position()
     }
 
     /// Driven joint positions in qpos order, rad (m for the Panda's fingers). This is the action order,
     /// except on push-cube, whose 9 qpos entries take 8 actions (both fingers follow action 7).
     pub fn joint_positions(&self) -> Vec<f32> {
-        match &self.task {
-            Task::QuadrupedReach(q) => q.joint_positions().to_vec(),
-            Task::PushCube(p) => p.joint_positions().to_vec(),
-            Task::TransportBox(b) => b.joint_positions().to_vec(),
-            Task::External(_) => Vec::new(),
-        }
+        self.task.joint_positions()
     }
 
     /// The task, for task-specific inspection.
-    pub fn task(&self) -> &Task {
-        &self.task
+    pub fn task(&self) -> &dyn Task {
+        self.task.as_ref()
+    }
+
+    /// The task as its own type, if it is one (e.g. `env.task_as::<QuadrupedReach>()`).
+    pub fn task_as<T: Task>(&self) -> Option<&T> {
+        (self.task.as_ref() as &dyn std::any::Any).downcast_ref()
+    }
+
+    /// The task as its own type, mutable, if it is one.
+    pub fn task_as_mut<T: Task>(&mut self) -> Option<&mut T> {
+        (self.task.as_mut() as &mut dyn std::any::Any).downcast_mut()
     }
 
     /// The quadruped task, if that is the task.
     pub fn quadruped(&self) -> Option<&QuadrupedReach> {
-        match &self.task {
-            Task::QuadrupedReach(q) => Some(q),
-            _ => None,
-        }
+        self.task_as()
     }
 
     /// The quadruped task, mutable (e.g. for [`QuadrupedReach::set_state`]), if that is the task.
     pub fn quadruped_mut(&mut self) -> Option<&mut QuadrupedReach> {
-        match &mut self.task {
-            Task::QuadrupedReach(q) => Some(q),
-            _ => None,
-        }
+        self.task_as_mut()
     }
 
     /// The push-cube task, if that is the task.
     pub fn push_cube(&self) -> Option<&PushCube> {
-        match &self.task {
-            Task::PushCube(p) => Some(p),
-            _ => None,
-        }
+        self.task_as()
     }
 
     /// The push-cube task, mutable (e.g. for [`PushCube::reset_with`]), if that is the task.
     pub fn push_cube_mut(&mut self) -> Option<&mut PushCube> {
-        match &mut self.task {
-            Task::PushCube(p) => Some(p),
-            _ => None,
-        }
+        self.task_as_mut()
     }
 
     /// The transport-box task, if that is the task.
     pub fn transport_box(&self) -> Option<&TransportBox> {
-        match &self.task {
-            Task::TransportBox(b) => Some(b),
-            _ => None,
-        }
+        self.task_as()
     }
 
     /// The transport-box task, mutable (e.g. for [`TransportBox::reset_with`]), if that is the task.
     pub fn transport_box_mut(&mut self) -> Option<&mut TransportBox> {
-        match &mut self.task {
-            Task::TransportBox(b) => Some(b),
-            _ => None,
-        }
+        self.task_as_mut()
     }
 }

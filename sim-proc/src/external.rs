@@ -17,6 +17,9 @@ use common::rng::StreamRng;
 use common::wire::{MAX_ACT, Step, WorldInfo, check_seq, flags, world_flags, world_request};
 
 use crate::SimError;
+use crate::scenario::Effects;
+use crate::tasks::{StepOutcome, Task, TaskState};
+use common::config::TaskName;
 
 /// The link to one external world.
 pub struct ExternalWorld {
@@ -45,19 +48,6 @@ use common::wire::WorldRequest;
 // made from it, none handed out), so moving the whole link to another thread moves every clone at
 // once and no count is ever touched from two threads; it is never shared (`Sync`).
 unsafe impl Send for ExternalWorld {}
-
-/// One answer of the world to a reset or a step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Outcome {
-    /// Reward of the step (0 after a reset).
-    pub reward: f32,
-    /// The episode reached a terminal state.
-    pub terminated: bool,
-    /// The episode was cut (time limit).
-    pub truncated: bool,
-    /// `info["success"]` of the step.
-    pub success: bool,
-}
 
 impl ExternalWorld {
     /// Open the link to the world of `role` (`train` or `eval`) and shake hands: wait up to `timeout`
@@ -172,55 +162,12 @@ impl ExternalWorld {
         &self.info
     }
 
-    /// Observation size.
-    pub fn obs_dim(&self) -> usize {
-        self.info.obs_dim as usize
-    }
-
-    /// Action size.
-    pub fn act_dim(&self) -> usize {
-        self.info.act_dim as usize
-    }
-
     /// Whether the world reports success.
     pub fn has_success(&self) -> bool {
         self.info.flags & world_flags::HAS_SUCCESS != 0
     }
 
-    /// The latest observation.
-    pub fn obs(&self) -> &[f32] {
-        &self.obs
-    }
-
-    /// The first failure since the last call (a reset or step that failed returns a terminated outcome
-    /// and keeps its error here; the caller checks after each call).
-    pub fn take_error(&mut self) -> Option<SimError> {
-        self.error.take()
-    }
-
-    /// Start an episode with `reset(seed=…)`, the seed drawn from `rng`.
-    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
-        use rand::Rng;
-        let seed = rng.next_u64() >> 1; // gymnasium seeds are non-negative Python ints
-        if let Err(e) = self.exchange(world_request::RESET, seed, &[]) {
-            self.error.get_or_insert(e);
-            self.obs.fill(0.0);
-        }
-        &self.obs
-    }
-
-    /// Apply `action` (in [-1, 1]; the world rescales it to its bounds).
-    pub fn step(&mut self, action: &[f32]) -> Outcome {
-        match self.exchange(world_request::STEP, 0, action) {
-            Ok(o) => o,
-            Err(e) => {
-                self.error.get_or_insert(e);
-                Outcome { reward: 0.0, terminated: true, truncated: false, success: false }
-            }
-        }
-    }
-
-    fn exchange(&mut self, kind: u32, seed: u64, action: &[f32]) -> Result<Outcome, SimError> {
+    fn exchange(&mut self, kind: u32, seed: u64, action: &[f32]) -> Result<StepOutcome, SimError> {
         if let Some(e) = self.error.take() {
             return Err(e);
         }
@@ -248,15 +195,99 @@ impl ExternalWorld {
             return Err(self.error_of(format!("seq {seq}: {what}")));
         }
         self.obs.copy_from_slice(s.obs());
-        let o = Outcome {
+        let o = StepOutcome {
             reward: s.reward,
             terminated: s.has(flags::TERMINATED),
             truncated: s.has(flags::TRUNCATED),
             success: s.has(flags::SUCCESS),
+            fail: false,
         };
         drop(sample);
         self.seq += 1;
         Ok(o)
+    }
+}
+
+/// The world's own process holds its physics, so what acts on the world (ground friction, payloads,
+/// motor strength, goal offsets) has no counterpart here; masks and scales act on the action before
+/// [`Task::step`].
+impl Task for ExternalWorld {
+    fn name(&self) -> TaskName {
+        TaskName::External
+    }
+
+    fn obs_dim(&self) -> usize {
+        self.info.obs_dim as usize
+    }
+
+    fn act_dim(&self) -> usize {
+        self.info.act_dim as usize
+    }
+
+    fn supported_perturbations(&self) -> &'static [&'static str] {
+        &["action-mask", "action-scale"]
+    }
+
+    fn set_effects(&mut self, _: &Effects) {}
+
+    /// Start an episode with `reset(seed=…)`, the seed drawn from `rng`.
+    fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        use rand::Rng;
+        let seed = rng.next_u64() >> 1; // gymnasium seeds are non-negative Python ints
+        if let Err(e) = self.exchange(world_request::RESET, seed, &[]) {
+            self.error.get_or_insert(e);
+            self.obs.fill(0.0);
+        }
+        &self.obs
+    }
+
+    /// Apply `action` (in [-1, 1]; the world rescales it to its bounds). A failed exchange ends the
+    /// episode and keeps its error for [`Task::take_error`].
+    fn step(&mut self, action: &[f32]) -> StepOutcome {
+        match self.exchange(world_request::STEP, 0, action) {
+            Ok(o) => o,
+            Err(e) => {
+                self.error.get_or_insert(e);
+                StepOutcome { terminated: true, ..StepOutcome::default() }
+            }
+        }
+    }
+
+    /// A world in another process runs its own control loop; nothing to hold from here.
+    fn hold_targets(&mut self) {}
+
+    /// The latest observation.
+    fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+
+    fn hold_action(&self) -> Vec<f32> {
+        vec![0.0; self.act_dim()]
+    }
+
+    fn base_position(&self) -> [f32; 3] {
+        [0.0; 3]
+    }
+
+    fn joint_positions(&self) -> Vec<f32> {
+        Vec::new()
+    }
+
+    /// Nothing: the state lives in the world's own process.
+    fn state(&self) -> TaskState {
+        TaskState { task: TaskName::External.name().to_string(), bytes: Vec::new() }
+    }
+
+    fn restore_state(&mut self, _: &TaskState) -> Result<(), SimError> {
+        Err(SimError::State(
+            "an external world's state lives in its own process; it cannot be restored from a checkpoint".into(),
+        ))
+    }
+
+    /// The first failure since the last call (a reset or step that failed returns a terminated
+    /// outcome and keeps its error here).
+    fn take_error(&mut self) -> Option<SimError> {
+        self.error.take()
     }
 }
 

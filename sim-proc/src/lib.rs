@@ -24,6 +24,7 @@ pub mod stream;
 pub mod tasks;
 pub mod world;
 
-pub use env::{Env, EnvState, StepOutcome, TaskState};
+pub use env::{Env, EnvState, StepOutcome};
 pub use error::SimError;
 pub use tasks::quadruped_reach::ResetOptions;
+pub use tasks::{Task, TaskState};

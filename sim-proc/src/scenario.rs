@@ -104,43 +104,9 @@ impl Scenario {
     /// Refuse perturbations `task` has no counterpart for, naming the first: the fixed-base arms have no
     /// floor under their feet to make slippery and no base to load (ground friction, payload), and
     /// transport-box has no goal to move (goal offset). Action masks, action scales and motor strength
-    /// apply to every task.
-    pub fn check_supported(&self, task: &Task) -> Result<(), SimError> {
-        for (index, p) in self.perturbations.iter().enumerate() {
-            let unsupported = match (task, p) {
-                (Task::QuadrupedReach(_), _) => None,
-                (Task::PushCube(_) | Task::TransportBox(_), Perturbation::GroundFriction { .. }) => {
-                    Some("ground-friction")
-                }
-                (Task::PushCube(_) | Task::TransportBox(_), Perturbation::PayloadMass { .. }) => Some("payload-mass"),
-                (Task::TransportBox(_), Perturbation::GoalOffset { .. }) => Some("goal-offset"),
-                (Task::External(_), Perturbation::GroundFriction { .. }) => Some("ground-friction"),
-                (Task::External(_), Perturbation::PayloadMass { .. }) => Some("payload-mass"),
-                (Task::External(_), Perturbation::GoalOffset { .. }) => Some("goal-offset"),
-                (Task::External(_), Perturbation::MotorStrength { .. }) => Some("motor-strength"),
-                _ => None,
-            };
-            if let Some(kind) = unsupported {
-                let name = match task {
-                    Task::QuadrupedReach(_) => "quadruped-reach",
-                    Task::PushCube(_) => "push-cube",
-                    Task::TransportBox(_) => "transport-box",
-                    Task::External(_) => "external",
-                };
-                return Err(SimError::Scenario {
-                    index,
-                    message: format!(
-                        "kind \"{kind}\" is not supported by task {name} (supported: action-mask, action-scale{})",
-                        match task {
-                            Task::PushCube(_) => ", motor-strength, goal-offset",
-                            Task::External(_) => "",
-                            _ => ", motor-strength",
-                        }
-                    ),
-                });
-            }
-        }
-        Ok(())
+    /// apply to every rapier task ([`Task::supported_perturbations`]).
+    pub fn check_supported(&self, task: &dyn Task) -> Result<(), SimError> {
+        crate::tasks::check_supported(task, &self.perturbations)
     }
 
     /// The perturbations, presets expanded.

@@ -8,6 +8,7 @@ use common::config::{ScenarioConfig, TaskConfig, TaskName};
 use common::rng::{Role, rng_for};
 use rapier3d::prelude::*;
 use sim_proc::Env;
+use sim_proc::Task;
 use sim_proc::tasks::push_cube::{
     ACT_DIM, ARM_DOF, CUBE_HALF_SIZE, DISABLED_SELF_COLLISIONS, DOF, OBS_DIM, PushCube, QPOS_NOISE_STD, REST_QPOS,
     ResetOptions, RewardTerms, SUCCESS_MAX_CUBE_Z, base_pose, is_success, tcp_pose_at,
@@ -283,7 +284,7 @@ impl ScriptedPusher {
         }
         let d = waypoint - tcp;
         let goal = Pose::from_parts(tcp + if d.length() > 0.03 { d * (0.03 / d.length()) } else { d }, down);
-        let q = task.joint_positions();
+        let q: [f32; DOF] = task.joint_positions().try_into().expect("9 joints");
         let err = |from: &Pose| {
             let dp = goal.translation - from.translation;
             let mut dr = goal.rotation * from.rotation.inverse();

@@ -4,6 +4,7 @@ use common::config::{ScenarioConfig, TaskConfig, TaskName};
 use common::rng::{Role, StreamRng, rng_for};
 use rand::RngExt;
 use rapier3d::prelude::*;
+use sim_proc::Task;
 use sim_proc::robot::JointModel;
 use sim_proc::tasks::quadruped_reach::{
     ACT_DIM, BASE_LINK_MASS, GOAL_X, GOAL_Y, OBS_DIM, QuadrupedReach, RewardTerms, STANDING_QPOS,
@@ -346,7 +347,7 @@ fn set_state_reproduces_a_moving_robot() {
             base_pose: Pose::from_parts(Vector::from(qa.base_position()), Rotation::from_xyzw(x, y, z, w)),
             base_linvel: Vector::from(v),
             base_angvel: Vector::from(om),
-            qpos: qa.joint_positions(),
+            qpos: qa.joint_positions().try_into().expect("12 joints"),
             qvel: qa.joint_velocities(),
         };
         let goal = qa.goal();

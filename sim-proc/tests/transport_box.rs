@@ -9,6 +9,7 @@ use common::config::{ScenarioConfig, TaskConfig, TaskName};
 use common::rng::{Role, rng_for};
 use rapier3d::prelude::*;
 use sim_proc::Env;
+use sim_proc::Task;
 use sim_proc::tasks::transport_box::{
     ACT_DIM, BODY_DOF, LEFT_GRASP_POINT, OBS_DIM, REST_QPOS, RIGHT_GRASP_POINT, ResetOptions, RewardTerms,
     SELF_COLLISION_GROUPS, SUCCESS_BOX_Z, TransportBox, box_at_destination, grasp_force, tcp_poses_at,
@@ -326,7 +327,7 @@ impl ScriptedTransporter {
     }
 
     fn action(&mut self, task: &TransportBox) -> [f32; ACT_DIM] {
-        let q = task.joint_positions();
+        let q: [f32; ACT_DIM] = task.joint_positions().try_into().expect("25 joints");
         let b = task.box_pose();
         let (lg, rg) = (b * Vector::from(LEFT_GRASP_POINT), b * Vector::from(RIGHT_GRASP_POINT));
         let along = b.rotation * Vector::X;

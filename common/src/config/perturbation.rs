@@ -165,6 +165,18 @@ impl TryFrom<PerturbationTable> for Perturbation {
 }
 
 impl Perturbation {
+    /// The `kind` as written in a config (`"action-mask"`, …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::ActionMask { .. } => "action-mask",
+            Self::ActionScale { .. } => "action-scale",
+            Self::GroundFriction { .. } => "ground-friction",
+            Self::GoalOffset { .. } => "goal-offset",
+            Self::PayloadMass { .. } => "payload-mass",
+            Self::MotorStrength { .. } => "motor-strength",
+        }
+    }
+
     /// First active stream step.
     pub fn start(&self) -> u64 {
         match self {

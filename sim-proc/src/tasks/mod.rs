@@ -1,13 +1,29 @@
-//! The paper's tasks, each a world + robot + episode logic with ManiSkill3's semantics (docs/tasks/).
+//! The paper's tasks, each a world + robot + episode logic with ManiSkill3's semantics (docs/tasks/),
+//! behind one trait, [`Task`], which [`crate::Env`] drives.
+//!
+//! A task is one file: a struct holding a [`JointDriven`] core (or, like [`crate::external`], its own
+//! link to a world), an `impl Task`, and a line in [`build`].
 
+pub mod joint_driven;
 pub mod push_cube;
 pub mod quadruped_reach;
 pub mod transport_box;
 
+pub use joint_driven::JointDriven;
 pub use push_cube::PushCube;
 pub use quadruped_reach::QuadrupedReach;
 pub use transport_box::TransportBox;
 
+use std::any::Any;
+use std::path::Path;
+
+use common::config::{Perturbation, TaskConfig, TaskName};
+use common::rng::StreamRng;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::robot::JointModel;
+use crate::scenario::Effects;
 use rapier3d::prelude::*;
 
 use crate::error::SimError;
@@ -53,16 +69,155 @@ impl EpisodeState {
     }
 }
 
-/// One of the simulated tasks.
-pub enum Task {
-    /// ManiSkill3 AnymalC-Reach-v1.
-    QuadrupedReach(Box<QuadrupedReach>),
-    /// ManiSkill3 PushCube-v1.
-    PushCube(Box<PushCube>),
-    /// ManiSkill3 UnitreeG1TransportBox-v1.
-    TransportBox(Box<TransportBox>),
-    /// A world in another process ([`crate::external`]).
-    External(Box<crate::external::ExternalWorld>),
+/// The result of one control step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepOutcome {
+    /// The task's normalised dense reward.
+    pub reward: f32,
+    /// The episode ended by success or fail (ManiSkill: `terminated = success | fail`).
+    pub terminated: bool,
+    /// The episode reached its step limit (may coincide with `terminated`).
+    pub truncated: bool,
+    /// The task's success condition holds after this step.
+    pub success: bool,
+    /// The task's fail condition holds after this step (also set if the simulation diverged).
+    pub fail: bool,
+}
+
+/// One world a stream runs in, as [`crate::Env`] drives it. Random draws come only from the rng handed
+/// to [`Task::reset`], so equal seeds and actions give bit-identical episodes.
+pub trait Task: Any + Send {
+    /// Which task this is.
+    fn name(&self) -> TaskName;
+    /// Observation size.
+    fn obs_dim(&self) -> usize;
+    /// Action size.
+    fn act_dim(&self) -> usize;
+    /// The perturbation kinds this task has a counterpart for (docs/tasks/scenarios.md), in the order
+    /// an error message lists them.
+    fn supported_perturbations(&self) -> &'static [&'static str];
+    /// Make the world what `effects` say (those acting on the world; masks and scales act on the
+    /// action before [`Task::step`]). Goal offsets are latched by the next reset.
+    fn set_effects(&mut self, effects: &Effects);
+    /// Start an episode in place, drawing from `rng`; returns the first observation.
+    fn reset(&mut self, rng: &mut StreamRng) -> &[f32];
+    /// One control step with an action already through the scenario.
+    fn step(&mut self, action: &[f32]) -> StepOutcome;
+    /// One control step holding the current drive targets: what a world does while its action is late
+    /// (`pipeline.action_deadline_ms`, docs/protocol.md). Not a transition: the episode's clock, reward
+    /// and termination are untouched; the observation is brought up to date.
+    fn hold_targets(&mut self);
+    /// The current observation.
+    fn obs(&self) -> &[f32];
+    /// An action that drives the robot back to its rest pose.
+    fn hold_action(&self) -> Vec<f32>;
+    /// Base (root link) position, world, m.
+    fn base_position(&self) -> [f32; 3];
+    /// Driven joint positions in qpos order.
+    fn joint_positions(&self) -> Vec<f32>;
+    /// Everything that changes while the world runs (a resume checkpoint's task part).
+    fn state(&self) -> TaskState;
+    /// Continue from [`Task::state`] of a task built from the same config, with the scenario's effects
+    /// at the saved stream step already set.
+    fn restore_state(&mut self, saved: &TaskState) -> Result<(), SimError>;
+    /// The failure the last reset or step kept, for worlds that can fail outside the physics (an
+    /// external world's process); callers check after each reset and step.
+    fn take_error(&mut self) -> Option<SimError> {
+        None
+    }
+}
+
+/// A task's evolving state, encoded by the task itself (postcard) and tagged with its name, so a
+/// checkpoint of one task is never read into another.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct TaskState {
+    /// [`TaskName::name`] of the task that saved it.
+    pub task: String,
+    /// The task's own state type, postcard-encoded; empty for a world whose state lives elsewhere.
+    pub bytes: Vec<u8>,
+}
+
+impl TaskState {
+    /// Encode `state` of `task`.
+    pub fn encode<S: Serialize>(task: TaskName, state: &S) -> Self {
+        // Our state types are plain structs of numbers and vectors: encoding them cannot fail.
+        let bytes = postcard::to_allocvec(state).expect("a task state encodes");
+        Self { task: task.name().to_string(), bytes }
+    }
+
+    /// Decode a state saved by `task`; errors if another task saved it or the bytes do not decode.
+    pub fn decode<S: DeserializeOwned>(&self, task: TaskName) -> Result<S, SimError> {
+        if self.task != task.name() {
+            return Err(SimError::State(format!(
+                "the saved world is of task {}, this one is {}",
+                self.task,
+                task.name()
+            )));
+        }
+        postcard::from_bytes(&self.bytes).map_err(|e| SimError::State(format!("{}: {e}", task.name())))
+    }
+}
+
+/// The joint model each task uses by default, chosen by measurement: impulse joints for the
+/// free-floating quadruped, multibody joints for the fixed-base arms ([`push_cube::JOINT_MODEL`],
+/// [`transport_box::JOINT_MODEL`]).
+pub fn default_joint_model(task: TaskName) -> JointModel {
+    match task {
+        TaskName::QuadrupedReach | TaskName::External => JointModel::Impulse,
+        TaskName::PushCube => push_cube::JOINT_MODEL,
+        TaskName::TransportBox => transport_box::JOINT_MODEL,
+    }
+}
+
+/// The built-in task of `config` on its embedded URDF with `joint_model`. An external world is not
+/// built here: it runs in its own process ([`crate::external`]).
+pub fn build(config: &TaskConfig, joint_model: JointModel) -> Result<Box<dyn Task>, SimError> {
+    let steps = config.max_episode_steps();
+    Ok(match config.name {
+        TaskName::QuadrupedReach => Box::new(QuadrupedReach::with_robot(
+            quadruped_reach::URDF,
+            Path::new(quadruped_reach::URDF_PATH),
+            joint_model,
+            steps,
+        )?),
+        TaskName::PushCube => {
+            Box::new(PushCube::with_robot(push_cube::URDF, Path::new(push_cube::URDF_PATH), joint_model, steps)?)
+        }
+        TaskName::TransportBox => Box::new(TransportBox::with_robot(
+            transport_box::URDF,
+            Path::new(transport_box::URDF_PATH),
+            joint_model,
+            steps,
+        )?),
+        TaskName::External => {
+            return Err(SimError::External {
+                world: "external".into(),
+                message:
+                    "an external world runs in its own process (three-process runs only, not --in-process or evaluate)"
+                        .into(),
+            });
+        }
+    })
+}
+
+/// Refuse the first of `perturbations` that `task` has no counterpart for, naming its kind, the task
+/// and what the task supports.
+pub fn check_supported(task: &dyn Task, perturbations: &[Perturbation]) -> Result<(), SimError> {
+    let supported = task.supported_perturbations();
+    for (index, p) in perturbations.iter().enumerate() {
+        let kind = p.kind();
+        if !supported.contains(&kind) {
+            return Err(SimError::Scenario {
+                index,
+                message: format!(
+                    "kind \"{kind}\" is not supported by task {} (supported: {})",
+                    task.name().name(),
+                    supported.join(", ")
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The version of a task's world dynamics, as `"<task>/<version>"` (e.g. `"quadruped-reach/2"`): written

@@ -12,11 +12,14 @@ use rapier3d::prelude::*;
 use common::rng::standard_normal;
 use libm::tanhf as tanh;
 
-use super::{EpisodeState, MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs};
+use super::{
+    EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, StepOutcome, Task, TaskState, pose_to_obs, sanitize_obs,
+};
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
-use crate::world::{PhysicsState, World, WorldSettings};
+use crate::world::{World, WorldSettings};
+use common::config::TaskName;
 use common::rng::StreamRng;
 
 /// The robot description, embedded so the binaries need no asset path at run time.
@@ -238,44 +241,19 @@ pub fn is_success(cube: [f32; 3], goal: [f32; 2]) -> bool {
     (dx * dx + dy * dy).sqrt() < GOAL_RADIUS && cube[2] < SUCCESS_MAX_CUBE_Z
 }
 
-/// What one control step produced (see [`crate::StepOutcome`] for the flags' meaning).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StepReport {
-    /// Normalised dense reward.
-    pub reward: f32,
-    /// Success (or a diverged simulation).
-    pub terminated: bool,
-    /// The episode length elapsed.
-    pub truncated: bool,
-    /// Cube in the goal region and on the table.
-    pub success: bool,
-    /// Only a diverged simulation (PushCube has no fail condition).
-    pub fail: bool,
-}
-
 /// The task's world, robot and episode state.
 pub struct PushCube {
-    world: World,
-    robot: Robot,
-    /// The world with the robot at the keyframe and the cube at the origin, restored by every reset.
-    initial: PhysicsState,
+    /// World and robot, the keyframe with the cube at the origin restored by every reset, the
+    /// episode's buffers (9 joints: 7 arm joints, 2 fingers).
+    core: JointDriven<DOF, OBS_DIM>,
     link7: RigidBodyHandle,
     cube: RigidBodyHandle,
     cube_collider: ColliderHandle,
     table: ColliderHandle,
     fingers: [ColliderHandle; 8],
-    max_episode_steps: u32,
-    effects: Effects,
-    gains: [PdGains; DOF],
     goal: [f32; 2],
     goal_offset: [f32; 2],
-    elapsed: u32,
-    q: [f32; DOF],
-    qd: [f32; DOF],
-    targets: [f32; DOF],
-    obs: [f32; OBS_DIM],
     terms: RewardTerms,
-    diverged: bool,
 }
 
 impl PushCube {
@@ -342,61 +320,32 @@ impl PushCube {
         for (f, name) in fingers.iter_mut().zip(FINGER_COLLIDERS) {
             *f = robot.collider(name).ok_or_else(|| missing(format!("collision \"{name}\""), "reads its contacts"))?;
         }
-        robot.place(&mut world, base_pose(), &REST_QPOS);
-        robot.set_drive_targets(&mut world, &REST_QPOS, &[DRIVE_GAINS; DOF]);
-        let initial = world.snapshot();
+        let core =
+            JointDriven::new(world, robot, base_pose(), REST_QPOS, DRIVE_GAINS, ACT_DIM, SUBSTEPS, max_episode_steps);
         let mut task = Self {
-            world,
-            robot,
-            initial,
+            core,
             link7,
             cube,
             cube_collider,
             table,
             fingers,
-            max_episode_steps,
-            effects: Effects::none(ACT_DIM),
-            gains: [DRIVE_GAINS; DOF],
             goal: GOAL_FROM_CUBE,
             goal_offset: [0.0, 0.0],
-            elapsed: 0,
-            q: REST_QPOS,
-            qd: [0.0; DOF],
-            targets: REST_QPOS,
-            obs: [0.0; OBS_DIM],
             terms: RewardTerms::default(),
-            diverged: false,
         };
         task.apply_world_effects();
         task.observe();
         Ok(task)
     }
 
-    /// Make the world what `effects` say: motor strength at once; the goal offset is latched by the next
-    /// reset. (Ground friction and payloads are refused for this task when the scenario is built.)
-    pub fn set_effects(&mut self, effects: &Effects) {
-        self.effects.clone_from(effects);
-        self.apply_world_effects();
-    }
-
     fn apply_world_effects(&mut self) {
         // Action index i drives joint i; the gripper action (7) drives both fingers (7 and 8).
-        for (j, g) in self.gains.iter_mut().enumerate() {
-            *g = DRIVE_GAINS.scaled(self.effects.motor_strength[j.min(ACT_DIM - 1)]);
-        }
+        self.core.scale_gains(DRIVE_GAINS, |joint| joint.min(ACT_DIM - 1));
     }
 
-    /// Start an episode (restoring the world's initial state, so history never leaks into an episode):
-    /// qpos = keyframe + N(0, 0.02²) per joint, then the fingers reset to 0.04; cube xy ~ U(−0.1, 0.1)²
-    /// at z = 0.02; goal = cube xy + (0.2, 0) + the goal offset in force. Draw order as ManiSkill's:
-    /// the 9 qpos noises, then cube x, then cube y.
-    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
-        self.reset_with(rng, &ResetOptions::default())
-    }
-
-    /// [`Self::reset`] with overrides.
+    /// [`Task::reset`] with overrides.
     pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
-        self.world.restore(&self.initial);
+        self.core.restore_keyframe();
         self.apply_world_effects();
         let mut qpos = REST_QPOS;
         for q in qpos.iter_mut() {
@@ -414,84 +363,57 @@ impl PushCube {
         if let Some(p) = options.cube_position {
             cube = p;
         }
-        self.goal_offset = self.effects.goal_offset;
+        self.goal_offset = self.core.effects.goal_offset;
         self.goal =
             [cube[0] + GOAL_FROM_CUBE[0] + self.goal_offset[0], cube[1] + GOAL_FROM_CUBE[1] + self.goal_offset[1]];
         if let Some(goal) = options.goal {
             self.goal = goal;
         }
-        self.robot.place(&mut self.world, base_pose(), &qpos);
+        self.core.robot.place(&mut self.core.world, base_pose(), &qpos);
         // ManiSkill's controller reset: targets = the current qpos (docs/tasks/common.md).
-        self.targets = qpos;
-        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
-        self.world.place_body_at_rest(self.cube, Pose::from_translation(cube.into()));
-        self.elapsed = 0;
-        self.diverged = false;
+        self.core.targets = qpos;
+        self.core.robot.set_drive_targets(&mut self.core.world, &self.core.targets, &self.core.gains);
+        self.core.world.place_body_at_rest(self.cube, Pose::from_translation(cube.into()));
+        self.core.begin_episode();
         self.observe();
-        &self.obs
+        &self.core.obs
     }
 
-    /// One control step with the drive targets left as they are: the safe action of a world whose
-    /// action is late (`pipeline.action_deadline_ms`, docs/protocol.md). Not a transition: the episode's
-    /// clock, reward and termination are untouched; the observation is brought up to date.
-    pub fn hold_targets(&mut self) {
-        for _ in 0..SUBSTEPS {
-            self.world.step();
-        }
-        self.observe();
-    }
-
-    /// One control step with an action already through the scenario (clipped again here): arm target =
-    /// current q + 0.1·a, finger targets = 0.015 + 0.025·a₇, held for 5 physics steps; then success,
-    /// reward and observation.
-    pub fn step(&mut self, action: &[f32]) -> StepReport {
-        self.robot.joint_positions(&self.world, &mut self.q);
-        for ((t, &q), &a) in self.targets.iter_mut().zip(&self.q).zip(action).take(ARM_DOF) {
+    /// Arm target = current q + 0.1·a, finger targets = 0.015 + 0.025·a₇ (the action already through
+    /// the scenario, clipped again here).
+    fn set_targets(&mut self, action: &[f32]) {
+        let c = &mut self.core;
+        for ((t, &q), &a) in c.targets.iter_mut().zip(&c.q).zip(action).take(ARM_DOF) {
             *t = q + ARM_ACTION_SCALE * clip_action(a);
         }
         let gripper = GRIPPER_TARGET[0] + GRIPPER_TARGET[1] * clip_action(action[ARM_DOF]);
-        self.targets[7] = gripper;
-        self.targets[8] = gripper;
-        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
-        for _ in 0..SUBSTEPS {
-            self.world.step();
-        }
-        self.elapsed += 1;
-        self.observe();
-        let success = self.terms.success;
-        StepReport {
-            reward: if self.diverged { 0.0 } else { self.terms.normalized() },
-            terminated: success || self.diverged,
-            truncated: self.elapsed >= self.max_episode_steps,
-            success,
-            fail: self.diverged,
-        }
+        c.targets[7] = gripper;
+        c.targets[8] = gripper;
     }
 
     /// Read the state; compute success, the reward terms and the observation.
     fn observe(&mut self) {
-        self.robot.joint_positions(&self.world, &mut self.q);
-        self.robot.joint_velocities(&self.world, &mut self.qd);
+        self.core.read_joints();
         let tcp = self.tcp_pose();
-        let cube_body = &self.world.state.bodies[self.cube];
+        let cube_body = &self.core.world.state.bodies[self.cube];
         let cube_pose = *cube_body.position();
         let (cube_v, cube_w) = (cube_body.linvel(), cube_body.angvel());
         let c = cube_pose.translation;
         let push = c + Vector::from(PUSH_OFFSET);
         let (gx, gy) = (self.goal[0] - c.x, self.goal[1] - c.y);
 
-        let o = &mut self.obs;
-        o[0..9].copy_from_slice(&self.q);
-        o[9..18].copy_from_slice(&self.qd);
+        let o = &mut self.core.obs;
+        o[0..9].copy_from_slice(&self.core.q);
+        o[9..18].copy_from_slice(&self.core.qd);
         o[18..25].copy_from_slice(&pose_to_obs(&tcp));
         o[25..28].copy_from_slice(&[self.goal[0], self.goal[1], GOAL_Z]);
         o[28..35].copy_from_slice(&pose_to_obs(&cube_pose));
 
-        let fast = self.qd.iter().any(|v| v.abs() > MANIPULATION_DIVERGED_SPEED)
+        let fast = self.core.qd.iter().any(|v| v.abs() > MANIPULATION_DIVERGED_SPEED)
             || cube_v.length() > MANIPULATION_DIVERGED_SPEED
             || cube_w.length() > DIVERGED_CUBE_SPIN;
-        self.diverged |= self.world.diverged() || fast || !o.iter().all(|x| x.is_finite());
-        if self.diverged {
+        self.core.diverged |= self.core.world.diverged() || fast || !o.iter().all(|x| x.is_finite());
+        if self.core.diverged {
             sanitize_obs(o, MANIPULATION_DIVERGED_SPEED);
             self.terms = RewardTerms { push_distance: f32::INFINITY, ..Default::default() };
             return;
@@ -506,12 +428,7 @@ impl PushCube {
 
     /// The TCP (`panda_hand_tcp`) pose, world.
     pub fn tcp_pose(&self) -> Pose {
-        *self.world.state.bodies[self.link7].position() * tcp_in_link7()
-    }
-
-    /// The current observation (35, in the order of docs/tasks/push-cube.md).
-    pub fn obs(&self) -> &[f32] {
-        &self.obs
+        *self.core.world.state.bodies[self.link7].position() * tcp_in_link7()
     }
 
     /// The reward terms of the last step (or of the reset state).
@@ -519,44 +436,24 @@ impl PushCube {
         self.terms
     }
 
-    /// The action that drives the arm back to the keyframe, (q_rest − q)/0.1 clipped, with the gripper
-    /// open (a₇ = 1 → 0.04 m).
-    pub fn hold_action(&self) -> [f32; ACT_DIM] {
-        let mut q = [0.0; DOF];
-        self.robot.joint_positions(&self.world, &mut q);
-        std::array::from_fn(
-            |i| if i < ARM_DOF { ((REST_QPOS[i] - q[i]) / ARM_ACTION_SCALE).clamp(-1.0, 1.0) } else { 1.0 },
-        )
-    }
-
-    /// Base (`panda_link0`) position, world, m.
-    pub fn base_position(&self) -> [f32; 3] {
-        self.world.state.bodies[self.robot.root().body].translation().into()
-    }
-
-    /// Joint positions (qpos order: 7 arm joints, 2 fingers), rad and m.
-    pub fn joint_positions(&self) -> [f32; DOF] {
-        self.q
-    }
-
     /// Drive targets of the last step (qpos order).
     pub fn drive_targets(&self) -> [f32; DOF] {
-        self.targets
+        self.core.targets
     }
 
     /// Drive gains in force (after any motor-strength perturbation), qpos order.
     pub fn drive_gains(&self) -> [PdGains; DOF] {
-        self.gains
+        self.core.gains
     }
 
     /// The cube's pose, world.
     pub fn cube_pose(&self) -> Pose {
-        *self.world.state.bodies[self.cube].position()
+        *self.core.world.state.bodies[self.cube].position()
     }
 
     /// The cube's mass, kg.
     pub fn cube_mass(&self) -> f32 {
-        self.world.state.bodies[self.cube].mass()
+        self.core.world.state.bodies[self.cube].mass()
     }
 
     /// The goal (x, y), m.
@@ -571,38 +468,38 @@ impl PushCube {
 
     /// Control steps since the reset.
     pub fn elapsed_steps(&self) -> u32 {
-        self.elapsed
+        self.core.elapsed
     }
 
     /// Total contact force on the cube from the finger colliders in the last physics step, N.
     pub fn finger_cube_force(&self) -> f32 {
-        self.fingers.iter().map(|&f| self.world.pair_contact_force(self.cube_collider, f)).sum::<Vector>().length()
+        self.fingers.iter().map(|&f| self.core.world.pair_contact_force(self.cube_collider, f)).sum::<Vector>().length()
     }
 
     /// Contact force on the cube from the table in the last physics step, N.
     pub fn table_cube_force(&self) -> Vector {
-        self.world.pair_contact_force(self.cube_collider, self.table)
+        self.core.world.pair_contact_force(self.cube_collider, self.table)
     }
 
     /// The friction coefficient the solver uses between a finger and the cube: PhysX's average of 2.0
     /// and 0.3 = 1.15.
     pub fn finger_cube_friction(&self) -> f32 {
-        self.world.pair_friction(self.fingers[3], self.cube_collider)
+        self.core.world.pair_friction(self.fingers[3], self.cube_collider)
     }
 
     /// Whether the simulation blew up in this episode (reported as a terminal fail).
     pub fn diverged(&self) -> bool {
-        self.diverged
+        self.core.diverged
     }
 
     /// The world (read-only), for diagnostics.
     pub fn world(&self) -> &World {
-        &self.world
+        &self.core.world
     }
 
     /// The robot's handles and frames.
     pub fn robot(&self) -> &Robot {
-        &self.robot
+        &self.core.robot
     }
 
     /// The cube's collider.
@@ -651,29 +548,98 @@ pub struct PushCubeState {
     pub diverged: bool,
 }
 
-impl PushCube {
-    /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
-    /// scenario's effects at the same stream step set, to continue bit for bit).
-    pub fn state(&self) -> PushCubeState {
-        PushCubeState {
-            episode: EpisodeState::save(&self.world, [&self.q, &self.qd, &self.targets, &self.obs]),
-            goal: self.goal,
-            goal_offset: self.goal_offset,
-            elapsed: self.elapsed,
-            terms: self.terms,
-            diverged: self.diverged,
-        }
+impl Task for PushCube {
+    fn name(&self) -> TaskName {
+        TaskName::PushCube
     }
 
-    /// Continue from [`Self::state`]; errors if the sizes are not this task's.
-    pub fn restore_state(&mut self, s: &PushCubeState) -> Result<(), SimError> {
-        let buffers = [&mut self.q[..], &mut self.qd[..], &mut self.targets[..], &mut self.obs[..]];
-        s.episode.restore("push-cube", &mut self.world, buffers)?;
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn supported_perturbations(&self) -> &'static [&'static str] {
+        &["action-mask", "action-scale", "motor-strength", "goal-offset"]
+    }
+
+    /// Motor strength at once; the goal offset is latched by the next reset.
+    fn set_effects(&mut self, effects: &Effects) {
+        self.core.effects.clone_from(effects);
+        self.apply_world_effects();
+    }
+
+    /// qpos = keyframe + N(0, 0.02²) per joint, then the fingers reset to 0.04; cube xy ~ U(−0.1, 0.1)²
+    /// at z = 0.02; goal = cube xy + (0.2, 0) + the goal offset in force. Draw order as ManiSkill's:
+    /// the 9 qpos noises, then cube x, then cube y.
+    fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        self.reset_with(rng, &ResetOptions::default())
+    }
+
+    /// The targets held for 5 physics steps; then success, reward and observation.
+    fn step(&mut self, action: &[f32]) -> StepOutcome {
+        self.core.read_positions();
+        self.set_targets(action);
+        self.core.drive();
+        self.observe();
+        let diverged = self.core.diverged;
+        self.core.outcome(if diverged { 0.0 } else { self.terms.normalized() }, self.terms.success, diverged)
+    }
+
+    fn hold_targets(&mut self) {
+        self.core.simulate();
+        self.observe();
+    }
+
+    /// The 35 observations, in the order of docs/tasks/push-cube.md.
+    fn obs(&self) -> &[f32] {
+        &self.core.obs
+    }
+
+    /// The action that drives the arm back to the keyframe, (q_rest − q)/0.1 clipped, with the gripper
+    /// open (a₇ = 1 → 0.04 m).
+    fn hold_action(&self) -> Vec<f32> {
+        let mut q = [0.0; DOF];
+        self.core.robot.joint_positions(&self.core.world, &mut q);
+        (0..ACT_DIM)
+            .map(|i| if i < ARM_DOF { ((REST_QPOS[i] - q[i]) / ARM_ACTION_SCALE).clamp(-1.0, 1.0) } else { 1.0 })
+            .collect()
+    }
+
+    /// Base (`panda_link0`) position.
+    fn base_position(&self) -> [f32; 3] {
+        self.core.world.state.bodies[self.core.robot.root().body].translation().into()
+    }
+
+    /// Joint positions (qpos order: 7 arm joints, 2 fingers), rad and m.
+    fn joint_positions(&self) -> Vec<f32> {
+        self.core.q.to_vec()
+    }
+
+    fn state(&self) -> TaskState {
+        TaskState::encode(
+            TaskName::PushCube,
+            &PushCubeState {
+                episode: self.core.save(),
+                goal: self.goal,
+                goal_offset: self.goal_offset,
+                elapsed: self.core.elapsed,
+                terms: self.terms,
+                diverged: self.core.diverged,
+            },
+        )
+    }
+
+    fn restore_state(&mut self, saved: &TaskState) -> Result<(), SimError> {
+        let s: PushCubeState = saved.decode(TaskName::PushCube)?;
+        self.core.restore("push-cube", &s.episode)?;
         self.goal = s.goal;
         self.goal_offset = s.goal_offset;
-        self.elapsed = s.elapsed;
+        self.core.elapsed = s.elapsed;
         self.terms = s.terms;
-        self.diverged = s.diverged;
+        self.core.diverged = s.diverged;
         Ok(())
     }
 }

@@ -12,11 +12,12 @@ use std::path::Path;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
-use super::EpisodeState;
+use super::{EpisodeState, JointDriven, StepOutcome, Task, TaskState};
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
-use crate::world::{PhysicsState, PointWeight, World, WorldSettings};
+use crate::world::{PointWeight, World, WorldSettings};
+use common::config::TaskName;
 use common::rng::StreamRng;
 
 /// The robot description, embedded so the binaries need no asset path at run time.
@@ -163,45 +164,19 @@ impl RewardTerms {
     }
 }
 
-/// What one control step produced (see [`crate::StepOutcome`] for the flags' meaning).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StepReport {
-    /// Normalised dense reward.
-    pub reward: f32,
-    /// success ∨ fail.
-    pub terminated: bool,
-    /// 200 steps elapsed.
-    pub truncated: bool,
-    /// Within 0.35 m of the goal and not fallen.
-    pub success: bool,
-    /// Base touching something (or the simulation diverged).
-    pub fail: bool,
-}
-
 /// The task's world, robot and episode state.
 pub struct QuadrupedReach {
-    world: World,
-    robot: Robot,
-    /// The world at the standing keyframe, restored by every reset.
-    initial: PhysicsState,
+    /// World and robot, the standing keyframe restored by every reset, the episode's buffers.
+    core: JointDriven<ACT_DIM, OBS_DIM>,
     base: RigidBodyHandle,
     base_collider: ColliderHandle,
     knees: [ColliderHandle; 4],
     feet: [ColliderHandle; 4],
     base_mass: MassProperties,
-    max_episode_steps: u32,
-    effects: Effects,
-    gains: [PdGains; ACT_DIM],
     goal: [f32; 2],
     goal_offset: [f32; 2],
-    elapsed: u32,
-    q: [f32; ACT_DIM],
-    qd: [f32; ACT_DIM],
-    targets: [f32; ACT_DIM],
-    obs: [f32; OBS_DIM],
     terms: RewardTerms,
     base_force: f32,
-    diverged: bool,
     foot_friction: f32,
 }
 
@@ -260,31 +235,19 @@ impl QuadrupedReach {
             b.recompute_mass_properties_from_colliders(&world.state.colliders);
             b.mass_properties().local_mprops
         };
-        robot.place(&mut world, root_pose, &STANDING_QPOS);
-        robot.set_drive_targets(&mut world, &STANDING_QPOS, &[DRIVE_GAINS; ACT_DIM]);
-        let initial = world.snapshot();
+        let core =
+            JointDriven::new(world, robot, root_pose, STANDING_QPOS, DRIVE_GAINS, ACT_DIM, SUBSTEPS, max_episode_steps);
         let mut task = Self {
-            world,
-            robot,
-            initial,
+            core,
             base,
             base_collider,
             knees,
             feet,
             base_mass,
-            max_episode_steps,
-            effects: Effects::none(ACT_DIM),
-            gains: [DRIVE_GAINS; ACT_DIM],
             goal: [2.5, 0.0],
             goal_offset: [0.0, 0.0],
-            elapsed: 0,
-            q: STANDING_QPOS,
-            qd: [0.0; ACT_DIM],
-            targets: STANDING_QPOS,
-            obs: [0.0; OBS_DIM],
             terms: RewardTerms::default(),
             base_force: 0.0,
-            diverged: false,
             foot_friction: FOOT_FRICTION,
         };
         task.apply_world_effects();
@@ -292,38 +255,29 @@ impl QuadrupedReach {
         Ok(task)
     }
 
-    /// Make the world what `effects` say, at once: ground friction, payload, motor strength. The goal
-    /// offset is only stored; the next reset latches it.
-    pub fn set_effects(&mut self, effects: &Effects) {
-        self.effects.clone_from(effects);
-        self.apply_world_effects();
-    }
-
     fn apply_world_effects(&mut self) {
-        let e = &self.effects;
-        self.world.set_ground_friction(e.ground_friction.unwrap_or(DEFAULT_FRICTION));
+        let e = &self.core.effects;
+        self.core.world.set_ground_friction(e.ground_friction.unwrap_or(DEFAULT_FRICTION));
         if self.foot_friction != FOOT_FRICTION {
             for &f in &self.feet {
-                self.world.friction.set_material(&mut self.world.state.colliders, f, self.foot_friction);
+                self.core.world.friction.set_material(&mut self.core.world.state.colliders, f, self.foot_friction);
             }
         }
-        for (g, &s) in self.gains.iter_mut().zip(&e.motor_strength) {
-            *g = DRIVE_GAINS.scaled(s);
-        }
-        let payload = e.payload_mass;
+        self.core.scale_gains(DRIVE_GAINS, |joint| joint);
+        let payload = self.core.effects.payload_mass;
         let base_link = Vector::from(BASE_LINK_COM);
-        self.world.weights.clear();
-        self.world.weights.push(PointWeight { body: self.base, mass: BASE_LINK_MASS, local_point: base_link });
-        let body = &mut self.world.state.bodies[self.base];
+        self.core.world.weights.clear();
+        self.core.world.weights.push(PointWeight { body: self.base, mass: BASE_LINK_MASS, local_point: base_link });
+        let body = &mut self.core.world.state.bodies[self.base];
         let mut mass = self.base_mass;
         if payload > 0.0 {
             // A point mass at the base frame's origin, carried and weighed like the base link.
             mass += MassProperties::new(Vector::ZERO, payload, Vector::ZERO);
-            self.world.weights.push(PointWeight { body: self.base, mass: payload, local_point: Vector::ZERO });
+            self.core.world.weights.push(PointWeight { body: self.base, mass: payload, local_point: Vector::ZERO });
         }
         if body.mass_properties().local_mprops != mass {
             body.set_additional_mass_properties(mass, false);
-            body.recompute_mass_properties_from_colliders(&self.world.state.colliders);
+            body.recompute_mass_properties_from_colliders(&self.core.world.state.colliders);
         }
     }
 
@@ -332,25 +286,18 @@ impl QuadrupedReach {
     pub fn set_foot_friction(&mut self, coefficient: f32) {
         self.foot_friction = coefficient;
         for &f in &self.feet {
-            self.world.friction.set_material(&mut self.world.state.colliders, f, coefficient);
+            self.core.world.friction.set_material(&mut self.core.world.state.colliders, f, coefficient);
         }
     }
 
-    /// Start an episode from the standing keyframe (restoring the world's initial state, so history
-    /// never leaks into an episode), with a goal drawn from `rng`: x ~ U(2, 3), y ~ U(−1, 1), plus the
-    /// goal offset in force.
-    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
-        self.reset_with(rng, &ResetOptions::default())
-    }
-
-    /// [`Self::reset`] with overrides.
+    /// [`Task::reset`] with overrides.
     pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
-        self.world.restore(&self.initial);
+        self.core.restore_keyframe();
         self.apply_world_effects();
         if let Some(pose) = options.base_pose {
-            self.robot.place(&mut self.world, pose, &STANDING_QPOS);
+            self.core.robot.place(&mut self.core.world, pose, &STANDING_QPOS);
         }
-        self.goal_offset = self.effects.goal_offset;
+        self.goal_offset = self.core.effects.goal_offset;
         // Same draw order as ManiSkill: x first, then y (docs/tasks/quadruped-reach.md).
         let ux: f32 = rng.random();
         let uy: f32 = rng.random();
@@ -361,10 +308,9 @@ impl QuadrupedReach {
         if let Some(goal) = options.goal {
             self.goal = goal;
         }
-        self.elapsed = 0;
-        self.diverged = false;
+        self.core.begin_episode();
         self.observe();
-        &self.obs
+        &self.core.obs
     }
 
     /// Put the robot into an arbitrary state (another simulator's, for side-by-side replays): base frame
@@ -374,95 +320,64 @@ impl QuadrupedReach {
     pub fn set_state(&mut self, state: &RobotState, goal: [f32; 2]) {
         let com = state.base_pose.rotation * Vector::from(BASE_LINK_COM);
         let origin_linvel = state.base_linvel - state.base_angvel.cross(com);
-        self.robot.place(&mut self.world, state.base_pose, &state.qpos);
-        self.robot.set_velocities(&mut self.world, origin_linvel, state.base_angvel, &state.qvel);
-        self.targets = state.qpos;
-        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
+        self.core.robot.place(&mut self.core.world, state.base_pose, &state.qpos);
+        self.core.robot.set_velocities(&mut self.core.world, origin_linvel, state.base_angvel, &state.qvel);
+        self.core.targets = state.qpos;
+        self.core.robot.set_drive_targets(&mut self.core.world, &self.core.targets, &self.core.gains);
         self.goal = goal;
-        self.elapsed = 0;
-        self.diverged = false;
+        self.core.begin_episode();
         self.observe();
     }
 
-    /// One control step with the drive targets left as they are: the safe action of a world whose
-    /// action is late (`pipeline.action_deadline_ms`, docs/protocol.md). Not a transition: the episode's
-    /// clock, reward and termination are untouched; the observation is brought up to date.
-    pub fn hold_targets(&mut self) {
-        for _ in 0..SUBSTEPS {
-            self.world.step();
-        }
-        self.observe();
-    }
-
-    /// One control step with an action already through the scenario (clipped again here): target =
-    /// current q + 0.225·a, held for 5 physics steps, then success, fail, reward and observation.
-    pub fn step(&mut self, action: &[f32]) -> StepReport {
-        self.robot.joint_positions(&self.world, &mut self.q);
-        for ((t, &q), &a) in self.targets.iter_mut().zip(&self.q).zip(action) {
+    /// Target = current q + 0.225·a (the action already through the scenario, clipped again here).
+    fn set_targets(&mut self, action: &[f32]) {
+        let c = &mut self.core;
+        for ((t, &q), &a) in c.targets.iter_mut().zip(&c.q).zip(action) {
             *t = q + ACTION_SCALE * clip_action(a);
-        }
-        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
-        for _ in 0..SUBSTEPS {
-            self.world.step();
-        }
-        self.elapsed += 1;
-        self.observe();
-        let success = self.obs[30] > 0.5;
-        let fail = self.terms.fail;
-        StepReport {
-            reward: self.terms.normalized(),
-            terminated: success || fail,
-            truncated: self.elapsed >= self.max_episode_steps,
-            success,
-            fail,
         }
     }
 
     /// Read the state; compute success, fail, the reward terms and the observation.
     fn observe(&mut self) {
-        self.robot.joint_positions(&self.world, &mut self.q);
-        self.robot.joint_velocities(&self.world, &mut self.qd);
-        let body = &self.world.state.bodies[self.base];
+        self.core.read_joints();
+        let body = &self.core.world.state.bodies[self.base];
         let p = body.translation();
         // ManiSkill's root velocity is that of the base link's COM (PhysX link velocity).
         let com = body.position() * Vector::from(BASE_LINK_COM);
         let v = body.velocity_at_point(com);
         let w = body.angvel();
-        self.base_force = self.world.net_contact_force(self.base_collider).length();
+        self.base_force = self.core.world.net_contact_force(self.base_collider).length();
         let knee_contact =
-            self.knees.iter().any(|&k| self.world.net_contact_force(k).length() > CONTACT_FORCE_THRESHOLD);
+            self.knees.iter().any(|&k| self.core.world.net_contact_force(k).length() > CONTACT_FORCE_THRESHOLD);
         let to_goal = [self.goal[0] - p.x, self.goal[1] - p.y];
         let distance = (to_goal[0] * to_goal[0] + to_goal[1] * to_goal[1]).sqrt();
-        let pose_deviation = self.q.iter().zip(&STANDING_QPOS).map(|(q, s)| (q - s) * (q - s)).sum::<f32>().sqrt();
+        let pose_deviation = self.core.q.iter().zip(&STANDING_QPOS).map(|(q, s)| (q - s) * (q - s)).sum::<f32>().sqrt();
 
-        let o = &mut self.obs;
-        o[0..12].copy_from_slice(&self.q);
-        o[12..24].copy_from_slice(&self.qd);
+        let o = &mut self.core.obs;
+        o[0..12].copy_from_slice(&self.core.q);
+        o[12..24].copy_from_slice(&self.core.qd);
         o[24..27].copy_from_slice(&[v.x, v.y, v.z]);
         o[27..30].copy_from_slice(&[w.x, w.y, w.z]);
         o[31..33].copy_from_slice(&self.goal);
         o[33..35].copy_from_slice(&to_goal);
 
-        self.diverged |=
-            self.world.diverged() || !o.iter().all(|x| x.is_finite()) || !p.is_finite() || v.length() > DIVERGED_SPEED;
-        if self.diverged {
+        self.core.diverged |= self.core.world.diverged()
+            || !o.iter().all(|x| x.is_finite())
+            || !p.is_finite()
+            || v.length() > DIVERGED_SPEED;
+        if self.core.diverged {
             // Never hand NaN or a blown-up state to a learner: report a fall and a neutral observation.
             for x in o.iter_mut() {
                 *x = if x.is_finite() { x.clamp(-DIVERGED_SPEED, DIVERGED_SPEED) } else { 0.0 };
             }
         }
-        let fail = self.diverged || self.base_force > CONTACT_FORCE_THRESHOLD;
+        let fail = self.core.diverged || self.base_force > CONTACT_FORCE_THRESHOLD;
         let success = distance < SUCCESS_RADIUS && !fail;
         o[30] = if success { 1.0 } else { 0.0 };
         self.terms = RewardTerms { distance, vel_z: v.z, angvel_xy: [w.x, w.y], knee_contact, pose_deviation, fail };
-        if self.diverged {
+        if self.core.diverged {
             self.terms = RewardTerms { fail: true, ..Default::default() };
         }
-    }
-
-    /// The current observation (35, in the order of docs/tasks/quadruped-reach.md).
-    pub fn obs(&self) -> &[f32] {
-        &self.obs
     }
 
     /// The reward terms of the last step (or of the reset state).
@@ -470,37 +385,21 @@ impl QuadrupedReach {
         self.terms
     }
 
-    /// The action that drives every joint back to the standing keyframe: (q_stand − q)/0.225, clipped.
-    pub fn hold_action(&self) -> [f32; ACT_DIM] {
-        let mut q = [0.0; ACT_DIM];
-        self.robot.joint_positions(&self.world, &mut q);
-        std::array::from_fn(|i| ((STANDING_QPOS[i] - q[i]) / ACTION_SCALE).clamp(-1.0, 1.0))
-    }
-
-    /// Base frame origin, world, m.
-    pub fn base_position(&self) -> [f32; 3] {
-        self.world.state.bodies[self.base].translation().into()
-    }
-
     /// Base orientation as (roll, pitch, yaw), rad.
     pub fn base_roll_pitch_yaw(&self) -> [f32; 3] {
-        let (yaw, pitch, roll) = self.world.state.bodies[self.base].rotation().to_euler(rapier3d::glamx::EulerRot::ZYX);
+        let (yaw, pitch, roll) =
+            self.core.world.state.bodies[self.base].rotation().to_euler(rapier3d::glamx::EulerRot::ZYX);
         [roll, pitch, yaw]
-    }
-
-    /// Joint positions (action order), rad.
-    pub fn joint_positions(&self) -> [f32; ACT_DIM] {
-        self.q
     }
 
     /// Drive targets of the last step (action order), rad.
     pub fn drive_targets(&self) -> [f32; ACT_DIM] {
-        self.targets
+        self.core.targets
     }
 
     /// Drive gains in force (after any motor-strength perturbation), action order.
     pub fn drive_gains(&self) -> [PdGains; ACT_DIM] {
-        self.gains
+        self.core.gains
     }
 
     /// The goal (x, y), m.
@@ -515,7 +414,7 @@ impl QuadrupedReach {
 
     /// Control steps since the reset.
     pub fn elapsed_steps(&self) -> u32 {
-        self.elapsed
+        self.core.elapsed
     }
 
     /// Net contact force on the base collider in the last physics step, N.
@@ -525,25 +424,26 @@ impl QuadrupedReach {
 
     /// Net contact force on each foot sphere in the last physics step, N (LF, RF, LH, RH).
     pub fn foot_contact_forces(&self) -> [f32; 4] {
-        self.feet.map(|f| self.world.net_contact_force(f).length())
+        self.feet.map(|f| self.core.world.net_contact_force(f).length())
     }
 
     /// The foot–ground friction coefficient the world gives the solver: PhysX's average of the foot
     /// material (2.0) and the ground material, clamped at 0 (1.15 normally, 0.1 on the slippery floor).
     pub fn ground_foot_friction(&self) -> f32 {
-        self.world.pair_friction(self.world.ground(), self.feet[0])
+        self.core.world.pair_friction(self.core.world.ground(), self.feet[0])
     }
 
     /// The friction coefficients in the solver's foot–ground contact manifolds of the last physics step
     /// (read back from rapier's narrow phase; empty for feet in the air).
     pub fn solver_foot_frictions(&self) -> Vec<f32> {
-        self.feet.iter().flat_map(|&f| self.world.solver_frictions(self.world.ground(), f)).collect()
+        self.feet.iter().flat_map(|&f| self.core.world.solver_frictions(self.core.world.ground(), f)).collect()
     }
 
     /// The friction coefficients in every solver manifold touching the ground in the last physics step.
     pub fn solver_ground_frictions(&self) -> Vec<f32> {
-        let ground = self.world.ground();
-        self.world
+        let ground = self.core.world.ground();
+        self.core
+            .world
             .state
             .narrow_phase
             .contact_pairs_with(ground)
@@ -555,45 +455,45 @@ impl QuadrupedReach {
 
     /// Total mass of the base body (composite + payload), kg.
     pub fn base_mass(&self) -> f32 {
-        self.world.state.bodies[self.base].mass()
+        self.core.world.state.bodies[self.base].mass()
     }
 
     /// Whether the simulation blew up in this episode (reported as a fail).
     pub fn diverged(&self) -> bool {
-        self.diverged
+        self.core.diverged
     }
 
     /// The world (read-only), for diagnostics.
     pub fn world(&self) -> &World {
-        &self.world
+        &self.core.world
     }
 
     /// The world, mutable, for experiments on its physics (joint softness, solver parameters). Changes
     /// to the evolving state are undone by the next reset, which restores the initial snapshot.
     pub fn world_mut(&mut self) -> &mut World {
-        &mut self.world
+        &mut self.core.world
     }
 
     /// Base linear velocity at the base link's COM and angular velocity, world (observation 24..30).
     pub fn base_velocity(&self) -> ([f32; 3], [f32; 3]) {
-        let o = &self.obs;
+        let o = &self.core.obs;
         ([o[24], o[25], o[26]], [o[27], o[28], o[29]])
     }
 
     /// Base orientation as a quaternion [w, x, y, z].
     pub fn base_quaternion(&self) -> [f32; 4] {
-        let q = self.world.state.bodies[self.base].rotation();
+        let q = self.core.world.state.bodies[self.base].rotation();
         [q.w, q.x, q.y, q.z]
     }
 
     /// Joint velocities (action order), rad/s.
     pub fn joint_velocities(&self) -> [f32; ACT_DIM] {
-        self.qd
+        self.core.qd
     }
 
     /// The robot's handles and frames.
     pub fn robot(&self) -> &Robot {
-        &self.robot
+        &self.core.robot
     }
 }
 
@@ -622,31 +522,96 @@ pub struct QuadrupedReachState {
     pub diverged: bool,
 }
 
-impl QuadrupedReach {
-    /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
-    /// scenario's effects at the same stream step set, to continue bit for bit).
-    pub fn state(&self) -> QuadrupedReachState {
-        QuadrupedReachState {
-            episode: EpisodeState::save(&self.world, [&self.q, &self.qd, &self.targets, &self.obs]),
-            goal: self.goal,
-            goal_offset: self.goal_offset,
-            elapsed: self.elapsed,
-            terms: self.terms,
-            base_force: self.base_force,
-            diverged: self.diverged,
-        }
+impl Task for QuadrupedReach {
+    fn name(&self) -> TaskName {
+        TaskName::QuadrupedReach
     }
 
-    /// Continue from [`Self::state`]; errors if the sizes are not this task's.
-    pub fn restore_state(&mut self, s: &QuadrupedReachState) -> Result<(), SimError> {
-        let buffers = [&mut self.q[..], &mut self.qd[..], &mut self.targets[..], &mut self.obs[..]];
-        s.episode.restore("quadruped-reach", &mut self.world, buffers)?;
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn supported_perturbations(&self) -> &'static [&'static str] {
+        &["action-mask", "action-scale", "motor-strength", "ground-friction", "payload-mass", "goal-offset"]
+    }
+
+    /// Ground friction, payload and motor strength at once; the goal offset is latched by the next reset.
+    fn set_effects(&mut self, effects: &Effects) {
+        self.core.effects.clone_from(effects);
+        self.apply_world_effects();
+    }
+
+    /// Start an episode from the standing keyframe with a goal drawn from `rng`: x ~ U(2, 3),
+    /// y ~ U(−1, 1), plus the goal offset in force.
+    fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        self.reset_with(rng, &ResetOptions::default())
+    }
+
+    /// Target = current q + 0.225·a, held for 5 physics steps, then success, fail, reward and observation.
+    fn step(&mut self, action: &[f32]) -> StepOutcome {
+        self.core.read_positions();
+        self.set_targets(action);
+        self.core.drive();
+        self.observe();
+        let success = self.core.obs[30] > 0.5;
+        self.core.outcome(self.terms.normalized(), success, self.terms.fail)
+    }
+
+    fn hold_targets(&mut self) {
+        self.core.simulate();
+        self.observe();
+    }
+
+    /// The 35 observations, in the order of docs/tasks/quadruped-reach.md.
+    fn obs(&self) -> &[f32] {
+        &self.core.obs
+    }
+
+    /// The action that drives every joint back to the standing keyframe: (q_stand − q)/0.225, clipped.
+    fn hold_action(&self) -> Vec<f32> {
+        let mut q = [0.0; ACT_DIM];
+        self.core.robot.joint_positions(&self.core.world, &mut q);
+        (0..ACT_DIM).map(|i| ((STANDING_QPOS[i] - q[i]) / ACTION_SCALE).clamp(-1.0, 1.0)).collect()
+    }
+
+    /// Base frame origin.
+    fn base_position(&self) -> [f32; 3] {
+        self.core.world.state.bodies[self.base].translation().into()
+    }
+
+    /// Joint positions (action order), rad.
+    fn joint_positions(&self) -> Vec<f32> {
+        self.core.q.to_vec()
+    }
+
+    fn state(&self) -> TaskState {
+        TaskState::encode(
+            TaskName::QuadrupedReach,
+            &QuadrupedReachState {
+                episode: self.core.save(),
+                goal: self.goal,
+                goal_offset: self.goal_offset,
+                elapsed: self.core.elapsed,
+                terms: self.terms,
+                base_force: self.base_force,
+                diverged: self.core.diverged,
+            },
+        )
+    }
+
+    fn restore_state(&mut self, saved: &TaskState) -> Result<(), SimError> {
+        let s: QuadrupedReachState = saved.decode(TaskName::QuadrupedReach)?;
+        self.core.restore("quadruped-reach", &s.episode)?;
         self.goal = s.goal;
         self.goal_offset = s.goal_offset;
-        self.elapsed = s.elapsed;
+        self.core.elapsed = s.elapsed;
         self.terms = s.terms;
         self.base_force = s.base_force;
-        self.diverged = s.diverged;
+        self.core.diverged = s.diverged;
         Ok(())
     }
 }

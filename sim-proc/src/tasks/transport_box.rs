@@ -10,11 +10,14 @@ use libm::tanhf as tanh;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
-use super::{EpisodeState, MANIPULATION_DIVERGED_SPEED, pose_to_obs, sanitize_obs};
+use super::{
+    EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, StepOutcome, Task, TaskState, pose_to_obs, sanitize_obs,
+};
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
-use crate::world::{PhysicsState, World, WorldSettings};
+use crate::world::{World, WorldSettings};
+use common::config::TaskName;
 use common::rng::StreamRng;
 
 /// The robot description, embedded so the binaries need no asset path at run time.
@@ -268,43 +271,18 @@ pub fn grasp_force(forces: &[Vector]) -> f32 {
     f.x.abs() + f.y.abs() + f.z.abs()
 }
 
-/// What one control step produced (see [`crate::StepOutcome`] for the flags' meaning).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StepReport {
-    /// Normalised dense reward.
-    pub reward: f32,
-    /// Success (or a diverged simulation).
-    pub terminated: bool,
-    /// The episode length elapsed.
-    pub truncated: bool,
-    /// The box rests on the destination table and no hand holds it.
-    pub success: bool,
-    /// Only a diverged simulation (the task has no fail condition).
-    pub fail: bool,
-}
-
 /// The task's world, robot and episode state.
 pub struct TransportBox {
-    world: World,
-    robot: Robot,
-    /// The world at the reset pose with the box on the start table, restored by every reset.
-    initial: PhysicsState,
+    /// World and robot, the reset pose with the box on the start table restored by every reset, the
+    /// episode's buffers.
+    core: JointDriven<ACT_DIM, OBS_DIM>,
     elbow_rolls: [RigidBodyHandle; 2],
     box_body: RigidBodyHandle,
     box_collider: ColliderHandle,
     tables: [ColliderHandle; 2],
     grasp_colliders: [[ColliderHandle; 3]; 2],
-    max_episode_steps: u32,
-    effects: Effects,
-    gains: [PdGains; ACT_DIM],
-    elapsed: u32,
-    q: [f32; ACT_DIM],
-    qd: [f32; ACT_DIM],
-    targets: [f32; ACT_DIM],
-    obs: [f32; OBS_DIM],
     terms: RewardTerms,
     hand_forces: [f32; 2],
-    diverged: bool,
 }
 
 impl TransportBox {
@@ -379,57 +357,30 @@ impl TransportBox {
                     .ok_or_else(|| missing(format!("collision \"{name}\""), "reads its contacts"))?;
             }
         }
-        robot.place(&mut world, pelvis_pose(), &REST_QPOS);
-        robot.set_drive_targets(&mut world, &REST_QPOS, &[DRIVE_GAINS; ACT_DIM]);
-        let initial = world.snapshot();
+        let core =
+            JointDriven::new(world, robot, pelvis_pose(), REST_QPOS, DRIVE_GAINS, ACT_DIM, SUBSTEPS, max_episode_steps);
         let mut task = Self {
-            world,
-            robot,
-            initial,
+            core,
             elbow_rolls,
             box_body,
             box_collider,
             tables: [destination, start],
             grasp_colliders,
-            max_episode_steps,
-            effects: Effects::none(ACT_DIM),
-            gains: [DRIVE_GAINS; ACT_DIM],
-            elapsed: 0,
-            q: REST_QPOS,
-            qd: [0.0; ACT_DIM],
-            targets: REST_QPOS,
-            obs: [0.0; OBS_DIM],
             terms: RewardTerms::default(),
             hand_forces: [0.0; 2],
-            diverged: false,
         };
         task.apply_world_effects();
         task.observe();
         Ok(task)
     }
 
-    /// Make the world what `effects` say: motor strength at once. (Ground friction, payloads and goal
-    /// offsets are refused for this task when the scenario is built.)
-    pub fn set_effects(&mut self, effects: &Effects) {
-        self.effects.clone_from(effects);
-        self.apply_world_effects();
-    }
-
     fn apply_world_effects(&mut self) {
-        for (g, &s) in self.gains.iter_mut().zip(&self.effects.motor_strength) {
-            *g = DRIVE_GAINS.scaled(s);
-        }
+        self.core.scale_gains(DRIVE_GAINS, |joint| joint);
     }
 
-    /// Start an episode (restoring the world's initial state): the reset pose without noise, the box at
-    /// x ~ U(−0.15, 0.10), y ~ U(−0.42, −0.32), z = 0.7508, yaw ~ U(0, π/6), drawn in that order.
-    pub fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
-        self.reset_with(rng, &ResetOptions::default())
-    }
-
-    /// [`Self::reset`] with overrides.
+    /// [`Task::reset`] with overrides.
     pub fn reset_with(&mut self, rng: &mut StreamRng, options: &ResetOptions) -> &[f32] {
-        self.world.restore(&self.initial);
+        self.core.restore_keyframe();
         self.apply_world_effects();
         let draw = |rng: &mut StreamRng, [lo, hi]: [f32; 2]| lo + (hi - lo) * rng.random::<f32>();
         let x = draw(rng, BOX_X_RANGE);
@@ -439,94 +390,67 @@ impl TransportBox {
             .box_pose
             .unwrap_or(Pose::from_parts(Vector::new(x, y, BOX_SPAWN_Z), Rotation::from_rotation_z(yaw)));
         let qpos = options.qpos.unwrap_or(REST_QPOS);
-        self.robot.place(&mut self.world, pelvis_pose(), &qpos);
+        self.core.robot.place(&mut self.core.world, pelvis_pose(), &qpos);
         // ManiSkill's controller reset: targets = the current qpos (docs/tasks/common.md).
-        self.targets = qpos;
-        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
-        self.world.place_body_at_rest(self.box_body, box_pose);
-        self.elapsed = 0;
-        self.diverged = false;
+        self.core.targets = qpos;
+        self.core.robot.set_drive_targets(&mut self.core.world, &self.core.targets, &self.core.gains);
+        self.core.world.place_body_at_rest(self.box_body, box_pose);
+        self.core.begin_episode();
         self.observe();
-        &self.obs
+        &self.core.obs
     }
 
-    /// One control step with the drive targets left as they are: the safe action of a world whose
-    /// action is late (`pipeline.action_deadline_ms`, docs/protocol.md). Not a transition: the episode's
-    /// clock, reward and termination are untouched; the observation is brought up to date.
-    pub fn hold_targets(&mut self) {
-        for _ in 0..SUBSTEPS {
-            self.world.step();
-        }
-        self.observe();
-    }
-
-    /// One control step with an action already through the scenario (clipped again here): target =
-    /// current q + 0.2·a (torso, arms) or + 0.5·a (hands), held for 5 physics steps; then success,
-    /// reward and observation.
-    pub fn step(&mut self, action: &[f32]) -> StepReport {
-        self.robot.joint_positions(&self.world, &mut self.q);
-        for (i, ((t, &q), &a)) in self.targets.iter_mut().zip(&self.q).zip(action).enumerate() {
+    /// Target = current q + 0.2·a (torso, arms) or + 0.5·a (hands) (the action already through the
+    /// scenario, clipped again here).
+    fn set_targets(&mut self, action: &[f32]) {
+        let c = &mut self.core;
+        for (i, ((t, &q), &a)) in c.targets.iter_mut().zip(&c.q).zip(action).enumerate() {
             let scale = if i < BODY_DOF { BODY_ACTION_SCALE } else { HAND_ACTION_SCALE };
             *t = q + scale * clip_action(a);
-        }
-        self.robot.set_drive_targets(&mut self.world, &self.targets, &self.gains);
-        for _ in 0..SUBSTEPS {
-            self.world.step();
-        }
-        self.elapsed += 1;
-        self.observe();
-        let success = !self.diverged && self.terms.success();
-        StepReport {
-            reward: if self.diverged { 0.0 } else { self.terms.normalized() },
-            terminated: success || self.diverged,
-            truncated: self.elapsed >= self.max_episode_steps,
-            success,
-            fail: self.diverged,
         }
     }
 
     /// Read the state; compute grasp, success, the reward terms and the observation.
     fn observe(&mut self) {
-        self.robot.joint_positions(&self.world, &mut self.q);
-        self.robot.joint_velocities(&self.world, &mut self.qd);
+        self.core.read_joints();
         let [left_tcp, right_tcp] = self.tcp_poses();
-        let box_rb = &self.world.state.bodies[self.box_body];
+        let box_rb = &self.core.world.state.bodies[self.box_body];
         let box_pose = *box_rb.position();
         let (box_v, box_w) = (box_rb.linvel(), box_rb.angvel());
         let b = box_pose.translation;
         let right_grasp = box_pose * Vector::from(RIGHT_GRASP_POINT);
         let left_grasp = box_pose * Vector::from(LEFT_GRASP_POINT);
         for (f, hand) in self.hand_forces.iter_mut().zip(&self.grasp_colliders) {
-            let forces = hand.map(|c| self.world.pair_contact_force(c, self.box_collider));
+            let forces = hand.map(|c| self.core.world.pair_contact_force(c, self.box_collider));
             *f = grasp_force(&forces);
         }
         let grasped = self.hand_forces.iter().all(|&f| f > GRASP_FORCE)
             && right_tcp.translation.z < right_grasp.z + GRASP_TCP_Z_MARGIN
             && left_tcp.translation.z < left_grasp.z + GRASP_TCP_Z_MARGIN;
 
-        let o = &mut self.obs;
-        o[0..25].copy_from_slice(&self.q);
-        o[25..50].copy_from_slice(&self.qd);
+        let o = &mut self.core.obs;
+        o[0..25].copy_from_slice(&self.core.q);
+        o[25..50].copy_from_slice(&self.core.qd);
         o[50..57].copy_from_slice(&pose_to_obs(&right_tcp));
         o[57..64].copy_from_slice(&pose_to_obs(&left_tcp));
         o[64..71].copy_from_slice(&pose_to_obs(&box_pose));
         o[71..74].copy_from_slice(&(b - right_tcp.translation).to_array());
         o[74..77].copy_from_slice(&(b - left_tcp.translation).to_array());
 
-        let fast = self.qd.iter().any(|v| v.abs() > MANIPULATION_DIVERGED_SPEED)
+        let fast = self.core.qd.iter().any(|v| v.abs() > MANIPULATION_DIVERGED_SPEED)
             || box_v.length() > MANIPULATION_DIVERGED_SPEED
             || box_w.length() > MANIPULATION_DIVERGED_SPEED;
-        self.diverged |= self.world.diverged() || fast || !o.iter().all(|x| x.is_finite());
-        if self.diverged {
+        self.core.diverged |= self.core.world.diverged() || fast || !o.iter().all(|x| x.is_finite());
+        if self.core.diverged {
             sanitize_obs(o, MANIPULATION_DIVERGED_SPEED);
             self.terms = RewardTerms::default();
             return;
         }
         let (at_table_xy, at_table_z) = box_at_destination(b.into());
         self.terms = RewardTerms {
-            torso_yaw: self.q[0],
-            left_shoulder_roll: self.q[3],
-            right_shoulder_roll: self.q[4],
+            torso_yaw: self.core.q[0],
+            left_shoulder_roll: self.core.q[3],
+            right_shoulder_roll: self.core.q[4],
             right_grasp_distance: (right_tcp.translation - right_grasp).length(),
             left_grasp_distance: (left_tcp.translation - left_grasp).length(),
             grasped,
@@ -537,13 +461,8 @@ impl TransportBox {
 
     /// The left and right TCP (`left_tcp_link`, `right_tcp_link`) poses, world.
     pub fn tcp_poses(&self) -> [Pose; 2] {
-        let body = |i: usize| *self.world.state.bodies[self.elbow_rolls[i]].position();
+        let body = |i: usize| *self.core.world.state.bodies[self.elbow_rolls[i]].position();
         [body(0) * left_tcp_in_elbow_roll(), body(1) * right_tcp_in_elbow_roll()]
-    }
-
-    /// The current observation (77, in the order of docs/tasks/transport-box.md).
-    pub fn obs(&self) -> &[f32] {
-        &self.obs
     }
 
     /// The reward terms of the last step (or of the reset state).
@@ -557,69 +476,49 @@ impl TransportBox {
         self.hand_forces
     }
 
-    /// The action that drives every joint back to the reset pose: (q_rest − q)/scale, clipped.
-    pub fn hold_action(&self) -> [f32; ACT_DIM] {
-        let mut q = [0.0; ACT_DIM];
-        self.robot.joint_positions(&self.world, &mut q);
-        std::array::from_fn(|i| {
-            let scale = if i < BODY_DOF { BODY_ACTION_SCALE } else { HAND_ACTION_SCALE };
-            ((REST_QPOS[i] - q[i]) / scale).clamp(-1.0, 1.0)
-        })
-    }
-
-    /// Pelvis position, world, m.
-    pub fn base_position(&self) -> [f32; 3] {
-        self.world.state.bodies[self.robot.root().body].translation().into()
-    }
-
-    /// Joint positions (action order), rad.
-    pub fn joint_positions(&self) -> [f32; ACT_DIM] {
-        self.q
-    }
-
     /// Drive targets of the last step (action order), rad.
     pub fn drive_targets(&self) -> [f32; ACT_DIM] {
-        self.targets
+        self.core.targets
     }
 
     /// Drive gains in force (after any motor-strength perturbation), action order.
     pub fn drive_gains(&self) -> [PdGains; ACT_DIM] {
-        self.gains
+        self.core.gains
     }
 
     /// The box's pose, world.
     pub fn box_pose(&self) -> Pose {
-        *self.world.state.bodies[self.box_body].position()
+        *self.core.world.state.bodies[self.box_body].position()
     }
 
     /// The box's mass, kg.
     pub fn box_mass(&self) -> f32 {
-        self.world.state.bodies[self.box_body].mass()
+        self.core.world.state.bodies[self.box_body].mass()
     }
 
     /// Contact force on the box from the destination and the start table in the last physics step, N.
     pub fn table_box_forces(&self) -> [Vector; 2] {
-        self.tables.map(|t| self.world.pair_contact_force(self.box_collider, t))
+        self.tables.map(|t| self.core.world.pair_contact_force(self.box_collider, t))
     }
 
     /// Control steps since the reset.
     pub fn elapsed_steps(&self) -> u32 {
-        self.elapsed
+        self.core.elapsed
     }
 
     /// Whether the simulation blew up in this episode (reported as a terminal fail).
     pub fn diverged(&self) -> bool {
-        self.diverged
+        self.core.diverged
     }
 
     /// The world (read-only), for diagnostics.
     pub fn world(&self) -> &World {
-        &self.world
+        &self.core.world
     }
 
     /// The robot's handles and frames.
     pub fn robot(&self) -> &Robot {
-        &self.robot
+        &self.core.robot
     }
 
     /// The box's collider.
@@ -667,27 +566,98 @@ pub struct TransportBoxState {
     pub diverged: bool,
 }
 
-impl TransportBox {
-    /// The evolving state (call [`Self::restore_state`] on a task built from the same config, with the
-    /// scenario's effects at the same stream step set, to continue bit for bit).
-    pub fn state(&self) -> TransportBoxState {
-        TransportBoxState {
-            episode: EpisodeState::save(&self.world, [&self.q, &self.qd, &self.targets, &self.obs]),
-            elapsed: self.elapsed,
-            terms: self.terms,
-            hand_forces: self.hand_forces,
-            diverged: self.diverged,
-        }
+impl Task for TransportBox {
+    fn name(&self) -> TaskName {
+        TaskName::TransportBox
     }
 
-    /// Continue from [`Self::state`]; errors if the sizes are not this task's.
-    pub fn restore_state(&mut self, s: &TransportBoxState) -> Result<(), SimError> {
-        let buffers = [&mut self.q[..], &mut self.qd[..], &mut self.targets[..], &mut self.obs[..]];
-        s.episode.restore("transport-box", &mut self.world, buffers)?;
-        self.elapsed = s.elapsed;
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn supported_perturbations(&self) -> &'static [&'static str] {
+        &["action-mask", "action-scale", "motor-strength"]
+    }
+
+    /// Motor strength, at once.
+    fn set_effects(&mut self, effects: &Effects) {
+        self.core.effects.clone_from(effects);
+        self.apply_world_effects();
+    }
+
+    /// The reset pose without noise, the box at x ~ U(−0.15, 0.10), y ~ U(−0.42, −0.32), z = 0.7508,
+    /// yaw ~ U(0, π/6), drawn in that order.
+    fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
+        self.reset_with(rng, &ResetOptions::default())
+    }
+
+    /// The targets held for 5 physics steps; then success, reward and observation.
+    fn step(&mut self, action: &[f32]) -> StepOutcome {
+        self.core.read_positions();
+        self.set_targets(action);
+        self.core.drive();
+        self.observe();
+        let diverged = self.core.diverged;
+        let success = !diverged && self.terms.success();
+        self.core.outcome(if diverged { 0.0 } else { self.terms.normalized() }, success, diverged)
+    }
+
+    fn hold_targets(&mut self) {
+        self.core.simulate();
+        self.observe();
+    }
+
+    /// The 77 observations, in the order of docs/tasks/transport-box.md.
+    fn obs(&self) -> &[f32] {
+        &self.core.obs
+    }
+
+    /// The action that drives every joint back to the reset pose: (q_rest − q)/scale, clipped.
+    fn hold_action(&self) -> Vec<f32> {
+        let mut q = [0.0; ACT_DIM];
+        self.core.robot.joint_positions(&self.core.world, &mut q);
+        (0..ACT_DIM)
+            .map(|i| {
+                let scale = if i < BODY_DOF { BODY_ACTION_SCALE } else { HAND_ACTION_SCALE };
+                ((REST_QPOS[i] - q[i]) / scale).clamp(-1.0, 1.0)
+            })
+            .collect()
+    }
+
+    /// Pelvis position.
+    fn base_position(&self) -> [f32; 3] {
+        self.core.world.state.bodies[self.core.robot.root().body].translation().into()
+    }
+
+    /// Joint positions (action order), rad.
+    fn joint_positions(&self) -> Vec<f32> {
+        self.core.q.to_vec()
+    }
+
+    fn state(&self) -> TaskState {
+        TaskState::encode(
+            TaskName::TransportBox,
+            &TransportBoxState {
+                episode: self.core.save(),
+                elapsed: self.core.elapsed,
+                terms: self.terms,
+                hand_forces: self.hand_forces,
+                diverged: self.core.diverged,
+            },
+        )
+    }
+
+    fn restore_state(&mut self, saved: &TaskState) -> Result<(), SimError> {
+        let s: TransportBoxState = saved.decode(TaskName::TransportBox)?;
+        self.core.restore("transport-box", &s.episode)?;
+        self.core.elapsed = s.elapsed;
         self.terms = s.terms;
         self.hand_forces = s.hand_forces;
-        self.diverged = s.diverged;
+        self.core.diverged = s.diverged;
         Ok(())
     }
 }
