@@ -18,7 +18,7 @@
 
 use std::path::{Path, PathBuf};
 
-use common::config::{RunConfig, SCENARIO_PRESETS, ScenarioConfig, preset_perturbations};
+use common::config::{RunConfig, SCENARIO_PRESETS, ScenarioConfig};
 
 /// An `eval.csv` could not be read or makes no sense.
 #[derive(Debug, thiserror::Error)]
@@ -101,16 +101,14 @@ pub fn scenario_start(scenario: &ScenarioConfig) -> Option<u64> {
     scenario.perturbations.iter().map(|p| p.start()).min()
 }
 
-/// The preset a resolved config's perturbations came from (`broken-leg`, …), or `custom` when they
-/// match no preset. Resolved configs carry the expanded list only ([`RunConfig::resolve`]), so the
-/// name is recovered by expanding every preset at the config's start and comparing.
+/// The scenario a resolved config runs, as reports name it: its preset (`scenario.name`, kept by
+/// [`RunConfig::resolve`]), `none` for the unchanged task, or `custom` for perturbations of no preset.
 pub fn scenario_name(cfg: &RunConfig) -> &'static str {
-    let start = scenario_start(&cfg.scenario).unwrap_or(0);
-    SCENARIO_PRESETS
-        .iter()
-        .find(|p| preset_perturbations(cfg.task.name, p, start).is_ok_and(|v| v == cfg.scenario.perturbations))
-        .copied()
-        .unwrap_or("custom")
+    match cfg.scenario.name.as_deref() {
+        Some(name) => SCENARIO_PRESETS.iter().find(|p| **p == name).copied().unwrap_or("custom"),
+        None if cfg.scenario.perturbations.is_empty() => "none",
+        None => "custom",
+    }
 }
 
 /// Which evaluations count as the adaptation phase M1 (see the module docs).
@@ -204,7 +202,6 @@ impl MeanStd {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use common::config::Perturbation;
 
     struct Scratch(PathBuf);
     impl Scratch {
@@ -369,14 +366,30 @@ mod tests {
             let text = if preset == "none" { format!("{base}[scenario]\npreset = \"none\"\n") } else { text };
             let cfg = RunConfig::from_toml(&text, Path::new("x.toml")).unwrap();
             // Through the resolved file, as the report reads it from a run directory.
-            let resolved = RunConfig::from_toml(&cfg.to_toml(), Path::new("config.toml")).unwrap();
+            let saved = cfg.to_toml();
+            assert_eq!(saved.contains(&format!("name = \"{preset}\"")), preset != "none", "{saved}");
+            let resolved = RunConfig::from_toml(&saved, Path::new("config.toml")).unwrap();
+            assert_eq!(resolved, cfg);
             assert_eq!(scenario_name(&resolved), preset);
             assert_eq!(scenario_start(&resolved.scenario), (preset != "none").then_some(40));
+            // A config saved before the name was kept gets it back, so it still equals the sweep's.
+            let old = saved.replace(&format!("name = \"{preset}\"\n"), "");
+            assert_eq!(RunConfig::from_toml(&old, Path::new("old.toml")).unwrap(), cfg);
         }
-        let mut cfg =
-            RunConfig::from_toml(&format!("{base}[scenario]\npreset = \"broken-leg\"\n"), Path::new("y")).unwrap();
-        cfg.scenario.perturbations.push(Perturbation::PayloadMass { start: 7, end: None, mass: 2.0 });
+        // A preset with more perturbations keeps its name; a list of no preset's is `custom`.
+        let extra = "[[scenario.perturbations]]\nkind = \"payload-mass\"\nstart = 7\nmass = 2.0\n";
+        let text = format!("{base}[scenario]\npreset = \"broken-leg\"\n{extra}");
+        let cfg = RunConfig::from_toml(&text, Path::new("y")).unwrap();
+        assert_eq!((scenario_name(&cfg), scenario_start(&cfg.scenario)), ("broken-leg", Some(7)));
+        let cfg = RunConfig::from_toml(&format!("{base}{extra}"), Path::new("z")).unwrap();
         assert_eq!(scenario_name(&cfg), "custom");
-        assert_eq!(scenario_start(&cfg.scenario), Some(7));
+        for (bad, why) in [
+            ("name = \"wobbly\"\n", "no preset"),
+            ("preset = \"broken-leg\"\nname = \"goal-shift\"\n", "one of the two"),
+        ] {
+            let e =
+                RunConfig::from_toml(&format!("{base}[scenario]\n{bad}"), Path::new("w.toml")).unwrap_err().to_string();
+            assert!(e.contains("w.toml") && e.contains("scenario.name") && e.contains(why), "{e}");
+        }
     }
 }

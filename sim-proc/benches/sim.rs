@@ -20,9 +20,8 @@ use criterion::Criterion;
 use rand::RngExt;
 use sim_proc::Env;
 use sim_proc::robot::JointModel;
-use sim_proc::tasks::{PushCube, QuadrupedReach, Task, TransportBox, push_cube, quadruped_reach, transport_box};
+use sim_proc::tasks::{PushCube, QuadrupedReach, Setup, Task, TransportBox, quadruped_reach};
 use sim_proc::world::WorldSettings;
-use std::path::Path;
 
 /// Per-sample µs per control step, as criterion measured them, by benchmark.
 static SAMPLES: Mutex<Vec<(&'static str, f64)>> = Mutex::new(Vec::new());
@@ -34,11 +33,8 @@ fn env(model: JointModel) -> Env {
 
 /// The quadruped with impulse joints at world version 1's solver settings (before issue 22).
 fn v1_env() -> Env {
-    let task = QuadrupedReach::with_settings(
-        quadruped_reach::URDF,
-        Path::new(quadruped_reach::URDF_PATH),
-        JointModel::Impulse,
-        &quadruped_reach::SOLVER_V1,
+    let task = QuadrupedReach::build(
+        Setup { joint_model: JointModel::Impulse, physics: quadruped_reach::SOLVER_V1, ..QuadrupedReach::setup() },
         200,
     )
     .expect("quadruped world");
@@ -100,21 +96,12 @@ fn manipulation_env(task: TaskName, build: Build) -> Env {
     let built: Box<dyn Task> = match (build, task) {
         (Build::Task, _) => return Env::new(&config, &scenario).expect("world"),
         (Build::Impulse, TaskName::PushCube) => Box::new(
-            PushCube::with_settings(
-                push_cube::URDF,
-                Path::new(push_cube::URDF_PATH),
-                JointModel::Impulse,
-                &settings,
-                steps,
-            )
-            .expect("world"),
+            PushCube::build(Setup { joint_model: JointModel::Impulse, physics: settings, ..PushCube::setup() }, steps)
+                .expect("world"),
         ),
         (Build::Impulse, _) => Box::new(
-            TransportBox::with_settings(
-                transport_box::URDF,
-                Path::new(transport_box::URDF_PATH),
-                JointModel::Impulse,
-                &settings,
+            TransportBox::build(
+                Setup { joint_model: JointModel::Impulse, physics: settings, ..TransportBox::setup() },
                 steps,
             )
             .expect("world"),

@@ -34,7 +34,7 @@ use rapier3d::prelude::*;
 use serde_json::{Value, json};
 use sim_proc::Env;
 use sim_proc::robot::JointModel;
-use sim_proc::tasks::{PushCube, Task, TransportBox, push_cube, transport_box};
+use sim_proc::tasks::{PushCube, Setup, Task, TransportBox, push_cube, transport_box};
 use sim_proc::world::WorldSettings;
 
 type Error = Box<dyn std::error::Error>;
@@ -84,18 +84,11 @@ fn build(name: TaskName, world: &Value) -> Result<Box<dyn Task>, Error> {
     };
     let steps = name.default_max_episode_steps();
     Ok(match name {
-        TaskName::PushCube => Box::new(PushCube::with_settings(
-            push_cube::URDF,
-            Path::new(push_cube::URDF_PATH),
-            model,
-            &settings,
-            steps,
-        )?),
-        _ => Box::new(TransportBox::with_settings(
-            transport_box::URDF,
-            Path::new(transport_box::URDF_PATH),
-            model,
-            &settings,
+        TaskName::PushCube => {
+            Box::new(PushCube::build(Setup { joint_model: model, physics: settings, ..PushCube::setup() }, steps)?)
+        }
+        _ => Box::new(TransportBox::build(
+            Setup { joint_model: model, physics: settings, ..TransportBox::setup() },
             steps,
         )?),
     })
@@ -196,7 +189,7 @@ fn record(task: &dyn Task, reward: f32, success: bool, fail: bool) -> Value {
         let obs = t.obs();
         json!({
             "qpos": &obs[0..9], "qvel": &obs[9..18], "obs": obs, "reward": reward, "success": success,
-            "fail": fail, "terms": t.reward_terms(), "targets": t.drive_targets(),
+            "fail": fail, "terms": t.reward_terms(), "targets": t.core().targets,
         })
     } else if let Some(t) = task.downcast_ref::<TransportBox>() {
         let obs = t.obs();

@@ -28,13 +28,13 @@ use common::nn::{Arch, Isa, PolicyEval, load_checkpoint, log_std_of, sample_gaus
 use common::rng::{Role, rng_for};
 use rapier3d::prelude::*;
 use serde_json::{Value, json};
-use sim_proc::Task;
 use sim_proc::robot::JointModel;
 use sim_proc::tasks::quadruped_reach::{
     self, ACT_DIM, ACTION_SCALE, JOINT_NAMES, QuadrupedReach, RobotState, SOLVER, SOLVER_V1, STANDING_HEIGHT,
     STANDING_QPOS,
 };
 use sim_proc::world::WorldSettings;
+use sim_proc::{Setup, Task};
 
 type Error = Box<dyn std::error::Error>;
 
@@ -86,13 +86,8 @@ fn build(world: &Value) -> Result<(QuadrupedReach, Knobs), Error> {
         max_corrective_velocity: float("max_corrective_velocity").unwrap_or(base.max_corrective_velocity),
         ..base
     };
-    let mut task = QuadrupedReach::with_settings(
-        quadruped_reach::URDF,
-        Path::new(quadruped_reach::URDF_PATH),
-        model,
-        &settings,
-        200,
-    )?;
+    let mut task =
+        QuadrupedReach::build(Setup { joint_model: model, physics: settings, ..QuadrupedReach::setup() }, 200)?;
     if let Some(mu) = world.get("foot_friction").and_then(Value::as_f64) {
         task.set_foot_friction(mu as f32);
     }
@@ -119,7 +114,7 @@ fn clamped(task: &QuadrupedReach, action: &[f32]) -> [f32; ACT_DIM] {
     let q = task.joint_positions();
     std::array::from_fn(|i| {
         let a = action[i].clamp(-1.0, 1.0);
-        match task.robot().joint(JOINT_NAMES[i]).and_then(|j| j.limits) {
+        match task.core().robot.joint(JOINT_NAMES[i]).and_then(|j| j.limits) {
             Some([lo, hi]) => ((q[i] + ACTION_SCALE * a).clamp(lo, hi) - q[i]) / ACTION_SCALE,
             None => a,
         }
@@ -131,7 +126,7 @@ fn record(task: &QuadrupedReach, reward: f32, success: bool, fail: bool) -> Valu
     let t = task.reward_terms();
     json!({
         "qpos": task.joint_positions(),
-        "qvel": task.joint_velocities(),
+        "qvel": task.core().qd,
         "base_pos": task.base_position(),
         "base_quat": task.base_quaternion(),
         "base_linvel": v,
@@ -245,7 +240,7 @@ fn evaluate(task: &mut QuadrupedReach, knobs: &Knobs, p: &Value) -> Result<Value
         let d = task.reward_terms().distance;
         dist_sum += d as f64;
         let mut e = json!({
-            "goal": goal, "success": success, "fail": fail, "diverged": task.diverged(), "steps": n, "final_distance": d,
+            "goal": goal, "success": success, "fail": fail, "diverged": task.core().diverged, "steps": n, "final_distance": d,
             "final_base_z": task.base_position()[2],
         });
         if keep {

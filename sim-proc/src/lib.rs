@@ -27,4 +27,4 @@ pub mod world;
 pub use env::{Env, EnvState, StepOutcome};
 pub use error::SimError;
 pub use tasks::quadruped_reach::ResetOptions;
-pub use tasks::{Task, TaskState};
+pub use tasks::{Setup, Task, TaskState};

@@ -160,6 +160,7 @@ mod tests {
     fn effects_combine_per_their_rules() {
         let config = ScenarioConfig {
             preset: Some("broken-leg".into()),
+            name: None,
             start: Some(10),
             perturbations: vec![
                 Perturbation::ActionScale { start: 20, end: None, indices: vec![0, 2], factor: 0.5 },

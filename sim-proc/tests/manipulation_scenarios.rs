@@ -12,7 +12,7 @@ use sim_proc::{Env, SimError};
 const START: u64 = 40;
 
 fn preset(name: &str) -> ScenarioConfig {
-    ScenarioConfig { preset: Some(name.into()), start: Some(START), perturbations: vec![] }
+    ScenarioConfig { preset: Some(name.into()), name: None, start: Some(START), perturbations: vec![] }
 }
 
 fn world(task: TaskName, scenario: &ScenarioConfig) -> Env {
@@ -115,7 +115,7 @@ fn impaired_joints_scale_and_stick_transport_box_actions_from_their_start() {
         env.step(&intended);
         assert_eq!(intended, PROBE, "{what}: the intended action is untouched");
         let applied = env.applied_action().to_vec();
-        let targets = env.transport_box().unwrap().drive_targets();
+        let targets = env.transport_box().unwrap().core().targets;
         for i in 0..transport_box::ACT_DIM {
             let want = expected(impaired, i);
             assert!((applied[i] - want).abs() < 1e-6, "{what}: index {i} applied {} vs {want}", applied[i]);
@@ -135,7 +135,7 @@ fn impaired_joints_scale_and_stick_transport_box_actions_from_their_start() {
 #[test]
 fn unsupported_perturbations_are_refused() {
     let refuse = |task: TaskName, p: Perturbation, kind: &str| {
-        let s = ScenarioConfig { preset: None, start: None, perturbations: vec![p] };
+        let s = ScenarioConfig { preset: None, name: None, start: None, perturbations: vec![p] };
         let e =
             Env::new(&TaskConfig { max_episode_steps: None, ..TaskConfig::named(task) }, &s).err().expect("refused");
         assert!(matches!(e, SimError::Scenario { index: 0, .. }) && e.to_string().contains(kind), "{e}");
@@ -152,16 +152,18 @@ fn unsupported_perturbations_are_refused() {
     );
     let s = ScenarioConfig {
         preset: None,
+        name: None,
         start: None,
         perturbations: vec![Perturbation::MotorStrength { start: 0, end: None, indices: vec![7], factor: 0.5 }],
     };
     let env = world(TaskName::PushCube, &s);
-    let g = env.push_cube().unwrap().drive_gains();
+    let g = env.push_cube().unwrap().core().gains;
     assert_eq!((g[6].stiffness, g[7].stiffness, g[8].stiffness), (1e3, 500.0, 500.0), "action 7 drives both fingers");
     let e = Env::new(
         &TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::PushCube) },
         &ScenarioConfig {
             preset: None,
+            name: None,
             start: None,
             perturbations: vec![Perturbation::ActionMask { start: 0, end: None, indices: vec![push_cube::ACT_DIM] }],
         },

@@ -53,7 +53,7 @@ fn observation_layout_at_the_keyframe() {
     assert!(close(&o[25..28], &[0.25, -0.03, 0.001], 1e-6), "goal {:?}", &o[25..28]);
     assert!(close(&o[28..35], &[0.05, -0.03, 0.02, 1.0, 0.0, 0.0, 0.0], 1e-6), "cube {:?}", &o[28..35]);
     let p = push(&mut env);
-    let fk = tcp_pose_at(p.robot(), &REST_QPOS);
+    let fk = tcp_pose_at(&p.core().robot, &REST_QPOS);
     assert!((fk.translation - p.tcp_pose().translation).length() < 1e-5, "FK and the placed bodies agree");
     assert_eq!(env.base_position(), [-0.615, 0.0, 0.0]);
 }
@@ -68,9 +68,9 @@ fn masses_and_centres_of_mass_match_appendix_c() {
     let a = env.hold_action();
     env.step(&a);
     let p = env.push_cube().unwrap();
-    let robot = p.robot();
+    let robot = &p.core().robot;
     let poses = robot.link_poses(Pose::IDENTITY, &[0.0; DOF]);
-    let bodies = &p.world().state.bodies;
+    let bodies = &p.core().world.state.bodies;
     // panda_link0 (0.62977 kg) is welded to the world: rapier gives fixed bodies no mass.
     let appendix: [(&str, f32, [f32; 3]); 9] = [
         ("panda_link1", 4.97068, [0.00388, 0.00208, 0.28538]),
@@ -154,7 +154,7 @@ fn actions_set_delta_arm_and_absolute_gripper_targets() {
     let a = [0.5, -2.0, 0.3, 1.0, -0.7, 0.2, 3.0, 0.4];
     let before = env.joint_positions();
     env.step(&a);
-    let targets = env.push_cube().unwrap().drive_targets();
+    let targets = env.push_cube().unwrap().core().targets;
     for j in 0..ARM_DOF {
         let want = before[j] + 0.1 * a[j].clamp(-1.0, 1.0);
         assert!((targets[j] - want).abs() < 1e-6, "joint {j}: target {} vs {want}", targets[j]);
@@ -295,13 +295,13 @@ impl ScriptedPusher {
             let rv = axis * angle;
             [dp.x, dp.y, dp.z, rv.x, rv.y, rv.z].map(f64::from)
         };
-        let here = tcp_pose_at(task.robot(), &q);
+        let here = tcp_pose_at(&task.core().robot, &q);
         let e0 = err(&here);
         let columns: Vec<Vec<f64>> = (0..ARM_DOF)
             .map(|j| {
                 let mut qj = q;
                 qj[j] += 1e-3;
-                let ej = err(&tcp_pose_at(task.robot(), &qj));
+                let ej = err(&tcp_pose_at(&task.core().robot, &qj));
                 e0.iter().zip(ej).map(|(a, b)| (a - b) / 1e-3).collect()
             })
             .collect();
@@ -356,8 +356,8 @@ fn self_collision_filter_follows_the_srdf() {
     let a = env.hold_action();
     env.step(&a);
     let p = env.push_cube().unwrap();
-    let colliders = &p.world().state.colliders;
-    let groups = |link: &str| colliders[p.robot().link(link).unwrap().colliders[0].1].collision_groups();
+    let colliders = &p.core().world.state.colliders;
+    let groups = |link: &str| colliders[p.core().robot.link(link).unwrap().colliders[0].1].collision_groups();
     for (a, b) in DISABLED_SELF_COLLISIONS {
         assert!(!groups(a).test(groups(b)), "{a} – {b} is disabled in the SRDF");
     }
@@ -366,9 +366,10 @@ fn self_collision_filter_follows_the_srdf() {
         assert!(groups(a).test(groups(b)), "{a} – {b} collide");
     }
     let table = colliders[p.table_collider()].collision_groups();
-    assert!(p.robot().links().iter().filter(|l| !l.colliders.is_empty()).all(|l| groups(&l.name).test(table)));
-    let robot: Vec<ColliderHandle> = p.robot().links().iter().flat_map(|l| l.colliders.iter().map(|c| c.1)).collect();
-    for pair in p.world().state.narrow_phase.contact_pairs() {
+    assert!(&p.core().robot.links().iter().filter(|l| !l.colliders.is_empty()).all(|l| groups(&l.name).test(table)));
+    let robot: Vec<ColliderHandle> =
+        p.core().robot.links().iter().flat_map(|l| l.colliders.iter().map(|c| c.1)).collect();
+    for pair in p.core().world.state.narrow_phase.contact_pairs() {
         let touches_robot = robot.contains(&pair.collider1) || robot.contains(&pair.collider2);
         assert!(!(touches_robot && pair.has_any_active_contact()), "robot contact at the keyframe");
     }
@@ -415,6 +416,6 @@ fn blow_up_is_a_terminal_fail_with_finite_observations() {
     assert!(env.obs().iter().all(|x| x.is_finite()), "{:?}", env.obs());
     env.reset(&mut rng);
     let o = env.step(&[0.0; ACT_DIM]);
-    assert!(!o.fail && !env.push_cube().unwrap().diverged(), "the reset world is sound again");
+    assert!(!o.fail && !env.push_cube().unwrap().core().diverged, "the reset world is sound again");
     assert!((env.base_position()[0] - base_pose().translation.x).abs() < 1e-6);
 }

@@ -3,13 +3,15 @@
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
 use common::rng::{Role, StreamRng, rng_for};
 use rand::RngExt;
+use std::path::Path;
+
 use rapier3d::prelude::*;
-use sim_proc::Task;
 use sim_proc::robot::JointModel;
 use sim_proc::tasks::quadruped_reach::{
     ACT_DIM, BASE_LINK_MASS, GOAL_X, GOAL_Y, OBS_DIM, QuadrupedReach, RewardTerms, STANDING_QPOS,
 };
 use sim_proc::{Env, ResetOptions, SimError};
+use sim_proc::{Setup, Task};
 
 fn task() -> TaskConfig {
     TaskConfig { max_episode_steps: None, ..TaskConfig::named(TaskName::QuadrupedReach) }
@@ -304,7 +306,7 @@ fn wild_actions_never_emit_nan() {
 #[test]
 fn robot_errors_name_file_and_element() {
     let bad = r#"<robot name="x"><link name="base"><inertial><mass value="heavy"/></inertial></link></robot>"#;
-    let e = QuadrupedReach::with_robot(bad, std::path::Path::new("bad.urdf"), JointModel::Impulse, 200)
+    let e = QuadrupedReach::build(Setup { urdf: bad, source: Path::new("bad.urdf"), ..QuadrupedReach::setup() }, 200)
         .err()
         .expect("malformed URDF");
     assert!(matches!(e, SimError::Urdf { .. }), "{e}");
@@ -312,16 +314,20 @@ fn robot_errors_name_file_and_element() {
     assert!(msg.contains("bad.urdf") && msg.contains("link \"base\""), "{msg}");
 
     let urdf = sim_proc::tasks::quadruped_reach::URDF.replace("\"LF_HAA\"", "\"LF_HIP_JOINT\"");
-    let e = QuadrupedReach::with_robot(&urdf, std::path::Path::new("renamed.urdf"), JointModel::Impulse, 200)
-        .err()
-        .expect("missing joint");
+    let e =
+        QuadrupedReach::build(Setup { urdf: &urdf, source: Path::new("renamed.urdf"), ..QuadrupedReach::setup() }, 200)
+            .err()
+            .expect("missing joint");
     let msg = e.to_string();
     assert!(msg.contains("renamed.urdf") && msg.contains("joint \"LF_HAA\""), "{msg}");
 
     let urdf = sim_proc::tasks::quadruped_reach::URDF.replacen("type=\"revolute\"", "type=\"floating\"", 1);
-    let e = QuadrupedReach::with_robot(&urdf, std::path::Path::new("floating.urdf"), JointModel::Impulse, 200)
-        .err()
-        .expect("unsupported joint type");
+    let e = QuadrupedReach::build(
+        Setup { urdf: &urdf, source: Path::new("floating.urdf"), ..QuadrupedReach::setup() },
+        200,
+    )
+    .err()
+    .expect("unsupported joint type");
     let msg = e.to_string();
     assert!(msg.contains("floating.urdf") && msg.contains("joint \"LF_HAA\"") && msg.contains("Floating"), "{msg}");
 }
@@ -348,7 +354,7 @@ fn set_state_reproduces_a_moving_robot() {
             base_linvel: Vector::from(v),
             base_angvel: Vector::from(om),
             qpos: qa.joint_positions().try_into().expect("12 joints"),
-            qvel: qa.joint_velocities(),
+            qvel: qa.core().qd,
         };
         let goal = qa.goal();
         b.reset(&mut rng_for(4, Role::Sim, 0));

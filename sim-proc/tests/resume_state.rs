@@ -33,7 +33,8 @@ fn every_task_continues_bit_for_bit_from_its_saved_state() {
         (TaskName::TransportBox, "impaired-joints"),
     ] {
         let task = TaskConfig::named(name);
-        let scenario = ScenarioConfig { preset: Some(preset.into()), start: Some(30), perturbations: vec![] };
+        let scenario =
+            ScenarioConfig { preset: Some(preset.into()), name: None, start: Some(30), perturbations: vec![] };
         let mut env = Env::new(&task, &scenario).unwrap();
         let (mut rng, mut actions) = (rng_for(1, Role::Sim, 0), rng_for(1, Role::Learner, 0));
         env.reset(&mut rng);

@@ -14,7 +14,7 @@ fn task() -> TaskConfig {
 }
 
 fn preset(name: &str) -> ScenarioConfig {
-    ScenarioConfig { preset: Some(name.into()), start: Some(START), perturbations: vec![] }
+    ScenarioConfig { preset: Some(name.into()), name: None, start: Some(START), perturbations: vec![] }
 }
 
 fn quad(env: &Env) -> &QuadrupedReach {
@@ -62,7 +62,7 @@ fn broken_leg_masks_the_left_hind_leg_from_its_start() {
         let q_before = env.joint_positions();
         env.step(&PROBE);
         let applied = env.applied_action().to_vec();
-        let targets = quad(env).drive_targets();
+        let targets = quad(env).core().targets;
         for i in 0..ACT_DIM {
             let want = if masked && [2, 6, 10].contains(&i) { 0.0 } else { PROBE[i].clamp(-1.0, 1.0) };
             assert_eq!(applied[i], want, "{what}: index {i}");
@@ -108,9 +108,9 @@ fn slippery_floor_changes_the_friction_the_solver_sees() {
     // The base–ground pair averages to −0.75 in PhysX terms; the world clamps it to 0.
     let env = training_world(&s, START);
     let q = quad(&env);
-    let base = q.robot().collider("base").unwrap();
-    assert_eq!(q.world().pair_friction(q.world().ground(), base), 0.0);
-    assert_eq!(q.world().ground_friction(), -1.8);
+    let base = q.core().robot.collider("base").unwrap();
+    assert_eq!(q.core().world.pair_friction(q.core().world.ground(), base), 0.0);
+    assert_eq!(q.core().world.ground_friction(), -1.8);
 }
 
 /// Goal shift: the goal distribution's centre moves by (0, +3) from the first reset at or after the
@@ -151,6 +151,7 @@ fn goal_shift_moves_the_goal_from_the_next_reset() {
 fn payload_and_motor_strength_take_effect_at_their_start() {
     let s = ScenarioConfig {
         preset: None,
+        name: None,
         start: None,
         perturbations: vec![
             Perturbation::PayloadMass { start: START, end: None, mass: 4.0 },
@@ -160,10 +161,10 @@ fn payload_and_motor_strength_take_effect_at_their_start() {
     };
     let mut env = training_world(&s, START - 1);
     let m0 = quad(&env).base_mass();
-    assert_eq!(quad(&env).drive_gains()[1].stiffness, 80.0);
+    assert_eq!(quad(&env).core().gains[1].stiffness, 80.0);
     env.set_stream_step(START);
     assert!((quad(&env).base_mass() - m0 - 4.0).abs() < 1e-3, "{} vs {m0} + 4", quad(&env).base_mass());
-    let g = quad(&env).drive_gains();
+    let g = quad(&env).core().gains;
     assert_eq!((g[1].stiffness, g[1].damping, g[1].force_limit), (40.0, 1.0, 50.0));
     assert_eq!((g[5].stiffness, g[0].stiffness), (40.0, 80.0));
     env.step(&[0.8; ACT_DIM]);
@@ -178,7 +179,7 @@ fn payload_and_motor_strength_take_effect_at_their_start() {
     let weight = (BASE_LINK_MASS + 4.0) * 9.81;
     assert!((total - weight).abs() < 0.1 * weight, "feet carry {total} N, want {weight}");
     env.set_stream_step(START + 100);
-    assert_eq!(quad(&env).drive_gains()[1].stiffness, 80.0, "motor strength ends at `end`");
+    assert_eq!(quad(&env).core().gains[1].stiffness, 80.0, "motor strength ends at `end`");
 }
 
 /// Perturbations that cannot apply to the task are refused with their position.
@@ -186,6 +187,7 @@ fn payload_and_motor_strength_take_effect_at_their_start() {
 fn out_of_range_perturbations_are_refused() {
     let s = ScenarioConfig {
         preset: None,
+        name: None,
         start: None,
         perturbations: vec![
             Perturbation::ActionMask { start: 0, end: None, indices: vec![2] },

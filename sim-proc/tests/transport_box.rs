@@ -60,7 +60,7 @@ fn observation_layout_at_reset() {
         assert!(close(&o[i..i + 3], &want, 1e-6), "box − TCP at {i}: {:?}", &o[i..i + 3]);
     }
     let t = env.transport_box().unwrap();
-    let fk = tcp_poses_at(t.robot(), &REST_QPOS);
+    let fk = tcp_poses_at(&t.core().robot, &REST_QPOS);
     for (a, b) in fk.iter().zip(t.tcp_poses()) {
         assert!((a.translation - b.translation).length() < 1e-5, "FK and the placed bodies agree");
     }
@@ -78,9 +78,9 @@ fn masses_and_centres_of_mass_match_appendix_b() {
     let a = env.hold_action();
     env.step(&a);
     let t = env.transport_box().unwrap();
-    let robot = t.robot();
+    let robot = &t.core().robot;
     let poses = robot.link_poses(Pose::IDENTITY, &[0.0; ACT_DIM]);
-    let bodies = &t.world().state.bodies;
+    let bodies = &t.core().world.state.bodies;
     let mass_com = |name: &str| {
         let i = robot.links().iter().position(|l| l.name == name).unwrap_or_else(|| panic!("link {name}"));
         let mp = bodies[robot.links()[i].body].mass_properties().local_mprops;
@@ -145,7 +145,7 @@ fn actions_set_delta_targets_with_two_scales() {
     let a: [f32; ACT_DIM] = std::array::from_fn(|i| ((i as f32) * 0.37).sin() * 1.3);
     let before = env.joint_positions();
     env.step(&a);
-    let targets = env.transport_box().unwrap().drive_targets();
+    let targets = env.transport_box().unwrap().core().targets;
     for i in 0..ACT_DIM {
         let scale = if i < BODY_DOF { 0.2 } else { 0.5 };
         let want = before[i] + scale * a[i].clamp(-1.0, 1.0);
@@ -257,8 +257,8 @@ fn self_collision_groups_follow_maniskill() {
     let mut env = env_with(None);
     env.reset(&mut rng_for(0, Role::Sim, 0));
     let t = env.transport_box().unwrap();
-    let colliders = &t.world().state.colliders;
-    let groups = |link: &str| colliders[t.robot().link(link).unwrap().colliders[0].1].collision_groups();
+    let colliders = &t.core().world.state.colliders;
+    let groups = |link: &str| colliders[t.core().robot.link(link).unwrap().colliders[0].1].collision_groups();
     for group in SELF_COLLISION_GROUPS {
         for a in group {
             for b in group {
@@ -276,11 +276,13 @@ fn self_collision_groups_follow_maniskill() {
     assert!(groups("left_elbow_roll_link").test(groups("right_elbow_roll_link")));
     assert!(groups("torso_link").test(groups("left_elbow_pitch_link")), "torso – elbow collide");
     let box_groups = colliders[t.box_collider()].collision_groups();
-    assert!(t.robot().links().iter().filter(|l| !l.colliders.is_empty()).all(|l| groups(&l.name).test(box_groups)));
-    let palm = t.robot().collider("left_palm").unwrap();
-    assert!((t.world().pair_friction(palm, t.box_collider()) - 1.15).abs() < 1e-6, "palm–box friction 1.15");
-    let arm = t.robot().collider("left_elbow_pitch").unwrap();
-    assert!((t.world().pair_friction(arm, t.box_collider()) - 0.3).abs() < 1e-6, "arm–box friction 0.3");
+    assert!(
+        &t.core().robot.links().iter().filter(|l| !l.colliders.is_empty()).all(|l| groups(&l.name).test(box_groups))
+    );
+    let palm = t.core().robot.collider("left_palm").unwrap();
+    assert!((t.core().world.pair_friction(palm, t.box_collider()) - 1.15).abs() < 1e-6, "palm–box friction 1.15");
+    let arm = t.core().robot.collider("left_elbow_pitch").unwrap();
+    assert!((t.core().world.pair_friction(arm, t.box_collider()) - 0.3).abs() < 1e-6, "arm–box friction 0.3");
 }
 
 /// A scripted transport: turn to the start table, bring both TCPs (position IK, damped least squares
@@ -306,13 +308,13 @@ impl ScriptedTransporter {
     fn ik(task: &TransportBox, q: &[f32; ACT_DIM], goals: [Vector; 2]) -> [f32; ACT_DIM] {
         let mut q = *q;
         for _ in 0..10 {
-            let here = tcp_poses_at(task.robot(), &q);
+            let here = tcp_poses_at(&task.core().robot, &q);
             let e: Vec<f64> = (0..2).flat_map(|h| (goals[h] - here[h].translation).to_array().map(f64::from)).collect();
             let columns: Vec<Vec<f64>> = (1..=10)
                 .map(|j| {
                     let mut qj = q;
                     qj[j] += 1e-3;
-                    let p = tcp_poses_at(task.robot(), &qj);
+                    let p = tcp_poses_at(&task.core().robot, &qj);
                     (0..2)
                         .flat_map(|h| ((p[h].translation - here[h].translation) / 1e-3).to_array().map(f64::from))
                         .collect()
@@ -472,5 +474,5 @@ fn blow_up_is_a_terminal_fail_with_finite_observations() {
     assert!(env.obs().iter().all(|x| x.is_finite()), "{:?}", env.obs());
     env.reset(&mut rng);
     let o = env.step(&[0.0; ACT_DIM]);
-    assert!(!o.fail && !env.transport_box().unwrap().diverged());
+    assert!(!o.fail && !env.transport_box().unwrap().core().diverged);
 }

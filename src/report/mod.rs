@@ -7,7 +7,7 @@
 //! config schedules count (the others are listed in the tables' notes). A run's row is its method (the
 //! paper's names and order, [`ROWS`]) or, for evaluate-only runs ([`crate::evaluate`]), "Pretrained
 //! Policy" / "Pretrained Policy (with LN)"; its column ([`Column`]) is its task and its scenario,
-//! recovered from the resolved perturbations ([`crate::metrics::scenario_name`]). Per run the
+//! the preset named in the resolved config ([`crate::metrics::scenario_name`]). Per run the
 //! metrics are taken over M1 ([`crate::metrics::adaptation_window`]); per cell they are averaged over seeds
 //! (mean ± population std).
 

@@ -51,8 +51,9 @@ pub fn report(run_dir: &Path) -> anyhow::Result<Verdict> {
     let mut rd = csv::Reader::from_path(&csv_path).with_context(|| format!("reading {}", csv_path.display()))?;
     let samples: Vec<Sample> =
         rd.deserialize().collect::<Result<_, _>>().with_context(|| format!("parsing {}", csv_path.display()))?;
-    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("run.json"))?)?;
-    let wall = run["wall_seconds"].as_f64().unwrap_or(0.0);
+    let run = crate::run_dir::RunRecord::read(run_dir)?
+        .with_context(|| format!("{}: no run.json (the soak's run did not start)", run_dir.display()))?;
+    let wall = run.wall_seconds;
     let v = verdict(&samples, run_dir, &cfg.eval.eval_steps(cfg.steps), wall)?;
     write_outputs(&v, &samples, run_dir)?;
     Ok(v)

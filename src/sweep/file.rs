@@ -4,46 +4,32 @@ use std::collections::BTreeSet;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use common::config::{self, ConfigError};
 use serde::Deserialize;
 use serde::de::{self, MapAccess, Visitor};
 
 /// A sweep file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
-    /// The file could not be read.
-    #[error("{path}: cannot read sweep file: {error}")]
-    Io {
-        /// The sweep file.
-        path: PathBuf,
-        /// Underlying error (in the message, so not also a `source()`: `{:#}` would print it twice).
-        error: std::io::Error,
-    },
-    /// TOML syntax or schema error (the message names the field and line).
-    #[error("{path}: {message}")]
-    Parse {
-        /// The sweep file.
-        path: PathBuf,
-        /// What `toml`/serde reported.
-        message: String,
-    },
-    /// A well-typed value that cannot be used.
-    #[error("{path}: field `{field}`: {message}")]
-    Invalid {
-        /// The sweep file.
-        path: PathBuf,
-        /// The field.
-        field: String,
-        /// What was expected.
-        message: String,
-    },
+    /// The sweep file itself could not be read or parsed, or holds a value that cannot be used (the
+    /// same problems, with the same messages, as a config's).
+    #[error(transparent)]
+    File(ConfigError),
     /// A config the sweep names could not be loaded.
     #[error("{sweep}: {error}")]
     Config {
         /// The sweep file.
         sweep: PathBuf,
         /// The config's own error (names the config file and field; in the message, not a `source()`).
-        error: common::config::ConfigError,
+        error: ConfigError,
     },
+}
+
+impl SweepError {
+    /// A well-typed value of `field` in the sweep file at `path` that cannot be used.
+    pub fn invalid(path: &Path, field: &str, message: String) -> Self {
+        SweepError::File(ConfigError::invalid(path, field, message))
+    }
 }
 
 /// The parsed sweep file (see the module docs).
@@ -117,19 +103,13 @@ impl<'de> Deserialize<'de> for Entry {
 impl SweepFile {
     /// Read and check a sweep file.
     pub fn load(path: &Path) -> Result<Self, SweepError> {
-        let text = std::fs::read_to_string(path).map_err(|error| SweepError::Io { path: path.to_path_buf(), error })?;
-        Self::from_toml(&text, path)
+        Self::from_toml(&config::read(path).map_err(SweepError::File)?, path)
     }
 
     /// Parse and check sweep TOML; `path` is only used in messages.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, SweepError> {
-        let s: SweepFile =
-            toml::from_str(text).map_err(|e| SweepError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
-        let bad = |field: &str, message: String| SweepError::Invalid {
-            path: path.to_path_buf(),
-            field: field.to_string(),
-            message,
-        };
+        let s: SweepFile = config::parse(text, path).map_err(SweepError::File)?;
+        let bad = |field: &str, message: String| SweepError::invalid(path, field, message);
         if s.jobs == Some(0) {
             return Err(bad("jobs", "expected at least 1".into()));
         }

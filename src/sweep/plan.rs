@@ -98,16 +98,16 @@ pub fn plan(sweep: &SweepFile, sweep_path: &Path, out: &Path) -> Result<Vec<Job>
     let mut seen: BTreeMap<&Path, &Job> = BTreeMap::new();
     for j in &jobs {
         if let Some(other) = seen.insert(&j.dir, j) {
-            return Err(SweepError::Invalid {
-                path: sweep_path.to_path_buf(),
-                field: "runs".into(),
-                message: format!(
+            return Err(SweepError::invalid(
+                sweep_path,
+                "runs",
+                format!(
                     "{} and {} both write {} (same experiment name and seed); give them distinct `experiment` names",
                     other.source.display(),
                     j.source.display(),
                     j.dir.display()
                 ),
-            });
+            ));
         }
     }
     Ok(jobs)

@@ -33,15 +33,16 @@ pub use perturbation::Perturbation;
 pub use pipeline::{PipelineConfig, WaitMode};
 pub use ppo::{PpoConfig, PpoSettings};
 pub use pretrain::PretrainConfig;
-pub use scenario::{PAPER_WARM_START, SCENARIO_PRESETS, ScenarioConfig, preset_perturbations};
+pub use scenario::{PAPER_WARM_START, SCENARIO_PRESETS, ScenarioConfig, preset_named_by, preset_perturbations};
 pub use supervisor::{RestartPolicy, SupervisorConfig};
 pub use task::{TaskConfig, TaskName};
 
-/// A configuration problem, with the file it came from.
+/// A configuration problem, with the file it came from: a run config, a pretraining config, or a sweep
+/// file (whose errors wrap this one).
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("{path}: cannot read config: {error}")]
+    #[error("{path}: cannot read: {error}")]
     Io {
         /// File that failed.
         path: PathBuf,
@@ -69,19 +70,19 @@ pub enum ConfigError {
     },
 }
 
-/// The text of the config file at `path`.
-fn read(path: &Path) -> Result<String, ConfigError> {
+/// The text of the TOML file at `path`.
+pub fn read(path: &Path) -> Result<String, ConfigError> {
     std::fs::read_to_string(path).map_err(|error| ConfigError::Io { path: path.to_path_buf(), error })
 }
 
 /// TOML text parsed into `T` (no defaults filled, nothing checked); `path` is only used in messages.
-fn parse<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigError> {
+pub fn parse<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })
 }
 
 impl ConfigError {
     /// A well-typed value of `field` in the file at `path` that is not acceptable.
-    pub(crate) fn invalid(path: &Path, field: &str, message: String) -> Self {
+    pub fn invalid(path: &Path, field: &str, message: String) -> Self {
         ConfigError::Invalid { path: path.to_path_buf(), field: field.to_string(), message }
     }
 }
@@ -142,12 +143,27 @@ impl RunConfig {
     pub fn resolve(&mut self, path: &Path) -> Result<(), ConfigError> {
         self.learner.fill_defaults();
         if let Some(preset) = self.scenario.preset.take() {
+            if self.scenario.name.is_some() {
+                let message = "is set by expanding scenario.preset; give one of the two".into();
+                return Err(ConfigError::invalid(path, "scenario.name", message));
+            }
             let start = self.scenario.start.take().unwrap_or(PAPER_WARM_START);
             let mut p = preset_perturbations(self.task.name, &preset, start)
                 .map_err(|message| ConfigError::invalid(path, "scenario.preset", message))?;
+            self.scenario.name = (!p.is_empty()).then_some(preset);
             p.append(&mut self.scenario.perturbations);
             self.scenario.perturbations = p;
-        } else if self.scenario.start.is_some() {
+        } else if self.scenario.name.is_none() {
+            self.scenario.name = preset_named_by(self.task.name, &self.scenario.perturbations).map(str::to_string);
+        }
+        if let Some(name) = self.scenario.name.as_deref().filter(|n| *n == "none" || !SCENARIO_PRESETS.contains(n)) {
+            let message = format!(
+                "\"{name}\" is no preset that perturbs the world; expected one of {:?}",
+                &SCENARIO_PRESETS[1..]
+            );
+            return Err(ConfigError::invalid(path, "scenario.name", message));
+        }
+        if self.scenario.start.is_some() {
             return Err(ConfigError::invalid(
                 path,
                 "scenario.start",

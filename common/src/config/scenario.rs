@@ -8,13 +8,19 @@ use super::{Perturbation, TaskName};
 /// The scenario: a named preset and/or an explicit list of perturbations.
 ///
 /// `preset = "broken-leg"` with `start = 500000` expands (in [`super::RunConfig::resolve`]) into the paper's
-/// perturbation list for the configured task; explicit `[[scenario.perturbations]]` are appended.
+/// perturbation list for the configured task; explicit `[[scenario.perturbations]]` are appended. The
+/// resolved config keeps the preset's name in `name`, which is what reports group runs by.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioConfig {
     /// One of [`SCENARIO_PRESETS`], or none for the unchanged task.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
+    /// The preset the perturbations were expanded from (`broken-leg`, …): set by
+    /// [`super::RunConfig::resolve`], so that a saved config keeps it; none for the unchanged task or a
+    /// list of perturbations that is no preset's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// Stream step at which the preset's perturbations start (default 500,000, the paper's warm start).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<u64>,
@@ -40,6 +46,14 @@ impl ScenarioConfig {
     pub fn world_step_for_eval(k: u64) -> u64 {
         k.saturating_sub(1)
     }
+}
+
+/// The preset whose expansion `perturbations` are, for `task` (the earliest start taken as the preset's
+/// start); none for an empty list or one that is no preset's. Names saved configs from before
+/// `scenario.name` was kept, and explicit lists that are a preset's.
+pub fn preset_named_by(task: TaskName, perturbations: &[Perturbation]) -> Option<&'static str> {
+    let start = perturbations.iter().map(Perturbation::start).min()?;
+    SCENARIO_PRESETS.iter().find(|p| preset_perturbations(task, p, start).is_ok_and(|v| v == perturbations)).copied()
 }
 
 /// Names accepted by `scenario.preset`.

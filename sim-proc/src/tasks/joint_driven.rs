@@ -7,7 +7,7 @@
 
 use rapier3d::prelude::Pose;
 
-use super::{EpisodeState, StepOutcome};
+use super::StepOutcome;
 use crate::error::SimError;
 use crate::robot::{PdGains, Robot};
 use crate::scenario::Effects;
@@ -132,15 +132,48 @@ impl<const DOF: usize, const OBS: usize> JointDriven<DOF, OBS> {
         }
     }
 
-    /// The world's state and the joint and observation buffers (a resume checkpoint's common part).
+    /// The world's state, the joint and observation buffers and the episode's clock (a resume
+    /// checkpoint's common part).
     pub fn save(&self) -> EpisodeState {
-        EpisodeState::save(&self.world, [&self.q, &self.qd, &self.targets, &self.obs])
+        let (physics, world_diverged) = self.world.resume_state();
+        let buffers = [&self.q[..], &self.qd, &self.targets, &self.obs].map(<[f32]>::to_vec);
+        EpisodeState { physics, world_diverged, buffers, elapsed: self.elapsed, diverged: self.diverged }
     }
 
     /// Put [`Self::save`] back into a task built from the same config; errors, naming `task`, if a
     /// buffer has another size.
     pub fn restore(&mut self, task: &str, saved: &EpisodeState) -> Result<(), SimError> {
+        const NAMES: [&str; 4] = ["joint positions", "joint velocities", "drive targets", "observation"];
         let buffers = [&mut self.q[..], &mut self.qd[..], &mut self.targets[..], &mut self.obs[..]];
-        saved.restore(task, &mut self.world, buffers)
+        for ((saved, now), name) in saved.buffers.iter().zip(&buffers).zip(NAMES) {
+            if saved.len() != now.len() {
+                let (saved, now) = (saved.len(), now.len());
+                return Err(SimError::State(format!("{task}: {saved} saved {name}, this task has {now}")));
+            }
+        }
+        for (now, saved) in buffers.into_iter().zip(&saved.buffers) {
+            now.copy_from_slice(saved);
+        }
+        self.world.restore_resume_state(&saved.physics, saved.world_diverged);
+        self.elapsed = saved.elapsed;
+        self.diverged = saved.diverged;
+        Ok(())
     }
+}
+
+/// The evolving state of a [`JointDriven`]: rapier's state, the episode's joint and observation
+/// buffers, its clock and divergence flag (each task's state adds its goal and reward terms). For resume
+/// checkpoints.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeState {
+    /// rapier's evolving state.
+    pub physics: PhysicsState,
+    /// rapier quarantined a body.
+    pub world_diverged: bool,
+    /// Joint positions, joint velocities, drive targets and the observation, in that order.
+    pub buffers: [Vec<f32>; 4],
+    /// Control steps of the running episode.
+    pub elapsed: u32,
+    /// The running episode diverged.
+    pub diverged: bool,
 }

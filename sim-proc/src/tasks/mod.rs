@@ -9,7 +9,7 @@ pub mod push_cube;
 pub mod quadruped_reach;
 pub mod transport_box;
 
-pub use joint_driven::JointDriven;
+pub use joint_driven::{EpisodeState, JointDriven};
 pub use push_cube::PushCube;
 pub use quadruped_reach::QuadrupedReach;
 pub use transport_box::TransportBox;
@@ -27,46 +27,20 @@ use crate::scenario::Effects;
 use rapier3d::prelude::*;
 
 use crate::error::SimError;
-use crate::world::{PhysicsState, World};
+use crate::world::WorldSettings;
 
-/// The evolving state every task has: rapier's state and the episode's joint and observation buffers
-/// (each task's state adds its goal, counters and reward terms). For resume checkpoints.
-#[derive(Clone, serde::Serialize, serde::Deserialize)]
-pub struct EpisodeState {
-    /// rapier's evolving state.
-    pub physics: PhysicsState,
-    /// rapier quarantined a body.
-    pub world_diverged: bool,
-    /// Joint positions, joint velocities, drive targets and the observation, in that order.
-    pub buffers: [Vec<f32>; 4],
-}
-
-impl EpisodeState {
-    /// Copy of a world's state and a task's buffers.
-    pub fn save(world: &World, buffers: [&[f32]; 4]) -> Self {
-        let (physics, world_diverged) = world.resume_state();
-        Self { physics, world_diverged, buffers: buffers.map(<[f32]>::to_vec) }
-    }
-
-    /// Put it back into a task built from the same config; errors (naming `task`) if a buffer has
-    /// another size.
-    pub fn restore(&self, task: &str, world: &mut World, buffers: [&mut [f32]; 4]) -> Result<(), SimError> {
-        const NAMES: [&str; 4] = ["joint positions", "joint velocities", "drive targets", "observation"];
-        for ((saved, now), name) in self.buffers.iter().zip(&buffers).zip(NAMES) {
-            if saved.len() != now.len() {
-                return Err(SimError::State(format!(
-                    "{task}: {} saved {name}, this task has {}",
-                    saved.len(),
-                    now.len()
-                )));
-            }
-        }
-        world.restore_resume_state(&self.physics, self.world_diverged);
-        for (saved, now) in self.buffers.iter().zip(buffers) {
-            now.copy_from_slice(saved);
-        }
-        Ok(())
-    }
+/// What a rapier task is built from: its robot's URDF (and the path its errors name), the joint model
+/// and the world's physics settings. Each task's `setup()` gives its own; comparisons change a field.
+#[derive(Clone, Copy, Debug)]
+pub struct Setup<'a> {
+    /// URDF text.
+    pub urdf: &'a str,
+    /// Where the URDF came from, for error messages.
+    pub source: &'a Path,
+    /// How the joints are simulated.
+    pub joint_model: JointModel,
+    /// Physics settings.
+    pub physics: WorldSettings,
 }
 
 /// The result of one control step.
@@ -174,21 +148,11 @@ pub fn default_joint_model(task: TaskName) -> JointModel {
 pub fn build(config: &TaskConfig, joint_model: JointModel) -> Result<Box<dyn Task>, SimError> {
     let steps = config.max_episode_steps();
     Ok(match config.name {
-        TaskName::QuadrupedReach => Box::new(QuadrupedReach::with_robot(
-            quadruped_reach::URDF,
-            Path::new(quadruped_reach::URDF_PATH),
-            joint_model,
-            steps,
-        )?),
-        TaskName::PushCube => {
-            Box::new(PushCube::with_robot(push_cube::URDF, Path::new(push_cube::URDF_PATH), joint_model, steps)?)
+        TaskName::QuadrupedReach => {
+            Box::new(QuadrupedReach::build(Setup { joint_model, ..QuadrupedReach::setup() }, steps)?)
         }
-        TaskName::TransportBox => Box::new(TransportBox::with_robot(
-            transport_box::URDF,
-            Path::new(transport_box::URDF_PATH),
-            joint_model,
-            steps,
-        )?),
+        TaskName::PushCube => Box::new(PushCube::build(Setup { joint_model, ..PushCube::setup() }, steps)?),
+        TaskName::TransportBox => Box::new(TransportBox::build(Setup { joint_model, ..TransportBox::setup() }, steps)?),
         TaskName::External => {
             return Err(SimError::External {
                 world: "external".into(),

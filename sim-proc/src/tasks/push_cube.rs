@@ -13,7 +13,8 @@ use common::rng::standard_normal;
 use libm::tanhf as tanh;
 
 use super::{
-    EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, StepOutcome, Task, TaskState, pose_to_obs, sanitize_obs,
+    EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, Setup, StepOutcome, Task, TaskState, pose_to_obs,
+    sanitize_obs,
 };
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
@@ -257,30 +258,20 @@ pub struct PushCube {
 }
 
 impl PushCube {
-    /// The task on the embedded URDF with the chosen joint model ([`JOINT_MODEL`]).
+    /// The task on the embedded URDF, with its joint model and physics ([`Self::setup`]).
     pub fn new(max_episode_steps: u32) -> Result<Self, SimError> {
-        Self::with_robot(URDF, Path::new(URDF_PATH), JOINT_MODEL, max_episode_steps)
+        Self::build(Self::setup(), max_episode_steps)
     }
 
-    /// The task on another Panda-like URDF (same joint, link and collider names) or joint model.
-    pub fn with_robot(
-        urdf: &str,
-        source: &Path,
-        joint_model: JointModel,
-        max_episode_steps: u32,
-    ) -> Result<Self, SimError> {
-        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    /// The embedded URDF, the chosen joint model ([`JOINT_MODEL`]) and the task's physics ([`SOLVER`]).
+    pub fn setup() -> Setup<'static> {
+        Setup { urdf: URDF, source: Path::new(URDF_PATH), joint_model: JOINT_MODEL, physics: SOLVER }
     }
 
-    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
-    pub fn with_settings(
-        urdf: &str,
-        source: &Path,
-        joint_model: JointModel,
-        settings: &WorldSettings,
-        max_episode_steps: u32,
-    ) -> Result<Self, SimError> {
-        let mut world = World::new(settings);
+    /// The task on another Panda-like URDF (same joint, link and collider names), joint model or physics (for comparisons).
+    pub fn build(setup: Setup<'_>, max_episode_steps: u32) -> Result<Self, SimError> {
+        let Setup { urdf, source, joint_model, physics } = setup;
+        let mut world = World::new(&physics);
         world.set_ground_altitude(GROUND_ALTITUDE);
         let table = world.add_fixed_box(
             TABLE_HALF_EXTENTS.into(),
@@ -431,19 +422,14 @@ impl PushCube {
         *self.core.world.state.bodies[self.link7].position() * tcp_in_link7()
     }
 
+    /// The world, the robot, its drives and the episode's joint buffers and clock.
+    pub fn core(&self) -> &JointDriven<DOF, OBS_DIM> {
+        &self.core
+    }
+
     /// The reward terms of the last step (or of the reset state).
     pub fn reward_terms(&self) -> RewardTerms {
         self.terms
-    }
-
-    /// Drive targets of the last step (qpos order).
-    pub fn drive_targets(&self) -> [f32; DOF] {
-        self.core.targets
-    }
-
-    /// Drive gains in force (after any motor-strength perturbation), qpos order.
-    pub fn drive_gains(&self) -> [PdGains; DOF] {
-        self.core.gains
     }
 
     /// The cube's pose, world.
@@ -466,11 +452,6 @@ impl PushCube {
         self.goal_offset
     }
 
-    /// Control steps since the reset.
-    pub fn elapsed_steps(&self) -> u32 {
-        self.core.elapsed
-    }
-
     /// Total contact force on the cube from the finger colliders in the last physics step, N.
     pub fn finger_cube_force(&self) -> f32 {
         self.fingers.iter().map(|&f| self.core.world.pair_contact_force(self.cube_collider, f)).sum::<Vector>().length()
@@ -485,21 +466,6 @@ impl PushCube {
     /// and 0.3 = 1.15.
     pub fn finger_cube_friction(&self) -> f32 {
         self.core.world.pair_friction(self.fingers[3], self.cube_collider)
-    }
-
-    /// Whether the simulation blew up in this episode (reported as a terminal fail).
-    pub fn diverged(&self) -> bool {
-        self.core.diverged
-    }
-
-    /// The world (read-only), for diagnostics.
-    pub fn world(&self) -> &World {
-        &self.core.world
-    }
-
-    /// The robot's handles and frames.
-    pub fn robot(&self) -> &Robot {
-        &self.core.robot
     }
 
     /// The cube's collider.
@@ -534,18 +500,14 @@ pub fn tcp_pose_at(robot: &Robot, q: &[f32]) -> Pose {
 /// checkpoints, `common::resume`).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct PushCubeState {
-    /// rapier's state and the joint and observation buffers.
+    /// rapier's state, the joint and observation buffers and the episode's clock.
     pub episode: EpisodeState,
     /// Goal of the running episode.
     pub goal: [f32; 2],
     /// Goal offset latched at its reset.
     pub goal_offset: [f32; 2],
-    /// Steps of the running episode.
-    pub elapsed: u32,
     /// Reward terms of the last step.
     pub terms: RewardTerms,
-    /// The episode diverged.
-    pub diverged: bool,
 }
 
 impl Task for PushCube {
@@ -625,9 +587,7 @@ impl Task for PushCube {
                 episode: self.core.save(),
                 goal: self.goal,
                 goal_offset: self.goal_offset,
-                elapsed: self.core.elapsed,
                 terms: self.terms,
-                diverged: self.core.diverged,
             },
         )
     }
@@ -637,9 +597,7 @@ impl Task for PushCube {
         self.core.restore("push-cube", &s.episode)?;
         self.goal = s.goal;
         self.goal_offset = s.goal_offset;
-        self.core.elapsed = s.elapsed;
         self.terms = s.terms;
-        self.core.diverged = s.diverged;
         Ok(())
     }
 }

@@ -12,7 +12,7 @@ use std::path::Path;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
-use super::{EpisodeState, JointDriven, StepOutcome, Task, TaskState};
+use super::{EpisodeState, JointDriven, Setup, StepOutcome, Task, TaskState};
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
@@ -181,30 +181,20 @@ pub struct QuadrupedReach {
 }
 
 impl QuadrupedReach {
-    /// The task on the embedded URDF with impulse joints (see [`JointModel`] for why).
+    /// The task on the embedded URDF, with its joint model and physics ([`Self::setup`]).
     pub fn new(max_episode_steps: u32) -> Result<Self, SimError> {
-        Self::with_robot(URDF, Path::new(URDF_PATH), JointModel::Impulse, max_episode_steps)
+        Self::build(Self::setup(), max_episode_steps)
     }
 
-    /// The task on another ANYmal-like URDF (same joint and collider names) or joint model.
-    pub fn with_robot(
-        urdf: &str,
-        source: &Path,
-        joint_model: JointModel,
-        max_episode_steps: u32,
-    ) -> Result<Self, SimError> {
-        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    /// The embedded URDF, the chosen joint model (impulse joints) and the task's physics ([`SOLVER`]).
+    pub fn setup() -> Setup<'static> {
+        Setup { urdf: URDF, source: Path::new(URDF_PATH), joint_model: JointModel::Impulse, physics: SOLVER }
     }
 
-    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
-    pub fn with_settings(
-        urdf: &str,
-        source: &Path,
-        joint_model: JointModel,
-        settings: &WorldSettings,
-        max_episode_steps: u32,
-    ) -> Result<Self, SimError> {
-        let mut world = World::new(settings);
+    /// The task on another ANYmal-like URDF (same joint and collider names), joint model or physics (for comparisons).
+    pub fn build(setup: Setup<'_>, max_episode_steps: u32) -> Result<Self, SimError> {
+        let Setup { urdf, source, joint_model, physics } = setup;
+        let mut world = World::new(&physics);
         let feet_names: Vec<String> = LEGS.iter().map(|l| format!("{l}_FOOT")).collect();
         let friction: Vec<(&str, f32)> = feet_names.iter().map(|n| (n.as_str(), FOOT_FRICTION)).collect();
         let root_pose = standing_pose();
@@ -380,6 +370,11 @@ impl QuadrupedReach {
         }
     }
 
+    /// The world, the robot, its drives and the episode's joint buffers and clock.
+    pub fn core(&self) -> &JointDriven<ACT_DIM, OBS_DIM> {
+        &self.core
+    }
+
     /// The reward terms of the last step (or of the reset state).
     pub fn reward_terms(&self) -> RewardTerms {
         self.terms
@@ -392,16 +387,6 @@ impl QuadrupedReach {
         [roll, pitch, yaw]
     }
 
-    /// Drive targets of the last step (action order), rad.
-    pub fn drive_targets(&self) -> [f32; ACT_DIM] {
-        self.core.targets
-    }
-
-    /// Drive gains in force (after any motor-strength perturbation), action order.
-    pub fn drive_gains(&self) -> [PdGains; ACT_DIM] {
-        self.core.gains
-    }
-
     /// The goal (x, y), m.
     pub fn goal(&self) -> [f32; 2] {
         self.goal
@@ -410,11 +395,6 @@ impl QuadrupedReach {
     /// The goal offset latched at the last reset.
     pub fn goal_offset(&self) -> [f32; 2] {
         self.goal_offset
-    }
-
-    /// Control steps since the reset.
-    pub fn elapsed_steps(&self) -> u32 {
-        self.core.elapsed
     }
 
     /// Net contact force on the base collider in the last physics step, N.
@@ -458,16 +438,6 @@ impl QuadrupedReach {
         self.core.world.state.bodies[self.base].mass()
     }
 
-    /// Whether the simulation blew up in this episode (reported as a fail).
-    pub fn diverged(&self) -> bool {
-        self.core.diverged
-    }
-
-    /// The world (read-only), for diagnostics.
-    pub fn world(&self) -> &World {
-        &self.core.world
-    }
-
     /// The world, mutable, for experiments on its physics (joint softness, solver parameters). Changes
     /// to the evolving state are undone by the next reset, which restores the initial snapshot.
     pub fn world_mut(&mut self) -> &mut World {
@@ -485,16 +455,6 @@ impl QuadrupedReach {
         let q = self.core.world.state.bodies[self.base].rotation();
         [q.w, q.x, q.y, q.z]
     }
-
-    /// Joint velocities (action order), rad/s.
-    pub fn joint_velocities(&self) -> [f32; ACT_DIM] {
-        self.core.qd
-    }
-
-    /// The robot's handles and frames.
-    pub fn robot(&self) -> &Robot {
-        &self.core.robot
-    }
 }
 
 /// The keyframe's base pose: (0, 0, 0.545), upright.
@@ -506,20 +466,16 @@ pub fn standing_pose() -> Pose {
 /// checkpoints, `common::resume`).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct QuadrupedReachState {
-    /// rapier's state and the joint and observation buffers.
+    /// rapier's state, the joint and observation buffers and the episode's clock.
     pub episode: EpisodeState,
     /// Goal of the running episode.
     pub goal: [f32; 2],
     /// Goal offset latched at its reset.
     pub goal_offset: [f32; 2],
-    /// Steps of the running episode.
-    pub elapsed: u32,
     /// Reward terms of the last step.
     pub terms: RewardTerms,
     /// Vertical contact force on the base in the last step.
     pub base_force: f32,
-    /// The episode diverged.
-    pub diverged: bool,
 }
 
 impl Task for QuadrupedReach {
@@ -595,10 +551,8 @@ impl Task for QuadrupedReach {
                 episode: self.core.save(),
                 goal: self.goal,
                 goal_offset: self.goal_offset,
-                elapsed: self.core.elapsed,
                 terms: self.terms,
                 base_force: self.base_force,
-                diverged: self.core.diverged,
             },
         )
     }
@@ -608,10 +562,8 @@ impl Task for QuadrupedReach {
         self.core.restore("quadruped-reach", &s.episode)?;
         self.goal = s.goal;
         self.goal_offset = s.goal_offset;
-        self.core.elapsed = s.elapsed;
         self.terms = s.terms;
         self.base_force = s.base_force;
-        self.core.diverged = s.diverged;
         Ok(())
     }
 }

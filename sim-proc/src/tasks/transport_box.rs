@@ -11,7 +11,8 @@ use rand::RngExt;
 use rapier3d::prelude::*;
 
 use super::{
-    EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, StepOutcome, Task, TaskState, pose_to_obs, sanitize_obs,
+    EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, Setup, StepOutcome, Task, TaskState, pose_to_obs,
+    sanitize_obs,
 };
 use crate::error::SimError;
 use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
@@ -286,30 +287,20 @@ pub struct TransportBox {
 }
 
 impl TransportBox {
-    /// The task on the embedded URDF with the chosen joint model ([`JOINT_MODEL`]).
+    /// The task on the embedded URDF, with its joint model and physics ([`Self::setup`]).
     pub fn new(max_episode_steps: u32) -> Result<Self, SimError> {
-        Self::with_robot(URDF, Path::new(URDF_PATH), JOINT_MODEL, max_episode_steps)
+        Self::build(Self::setup(), max_episode_steps)
     }
 
-    /// The task on another G1-like URDF (same joint, link and collider names) or joint model.
-    pub fn with_robot(
-        urdf: &str,
-        source: &Path,
-        joint_model: JointModel,
-        max_episode_steps: u32,
-    ) -> Result<Self, SimError> {
-        Self::with_settings(urdf, source, joint_model, &SOLVER, max_episode_steps)
+    /// The embedded URDF, the chosen joint model ([`JOINT_MODEL`]) and the task's physics ([`SOLVER`]).
+    pub fn setup() -> Setup<'static> {
+        Setup { urdf: URDF, source: Path::new(URDF_PATH), joint_model: JOINT_MODEL, physics: SOLVER }
     }
 
-    /// [`Self::with_robot`] with other physics settings (for comparisons; the task's are [`SOLVER`]).
-    pub fn with_settings(
-        urdf: &str,
-        source: &Path,
-        joint_model: JointModel,
-        settings: &WorldSettings,
-        max_episode_steps: u32,
-    ) -> Result<Self, SimError> {
-        let mut world = World::new(settings);
+    /// The task on another G1-like URDF (same joint, link and collider names), joint model or physics (for comparisons).
+    pub fn build(setup: Setup<'_>, max_episode_steps: u32) -> Result<Self, SimError> {
+        let Setup { urdf, source, joint_model, physics } = setup;
+        let mut world = World::new(&physics);
         let half = Vector::from(TABLE_HALF_EXTENTS);
         let table_at = |xy: [f32; 2]| Pose::from_translation(Vector::new(xy[0], xy[1], half.z));
         let destination = world.add_fixed_box(half, table_at(DESTINATION_TABLE_XY), DEFAULT_FRICTION);
@@ -465,6 +456,11 @@ impl TransportBox {
         [body(0) * left_tcp_in_elbow_roll(), body(1) * right_tcp_in_elbow_roll()]
     }
 
+    /// The world, the robot, its drives and the episode's joint buffers and clock.
+    pub fn core(&self) -> &JointDriven<ACT_DIM, OBS_DIM> {
+        &self.core
+    }
+
     /// The reward terms of the last step (or of the reset state).
     pub fn reward_terms(&self) -> RewardTerms {
         self.terms
@@ -474,16 +470,6 @@ impl TransportBox {
     /// three and palm contact forces with the box), N.
     pub fn hand_forces(&self) -> [f32; 2] {
         self.hand_forces
-    }
-
-    /// Drive targets of the last step (action order), rad.
-    pub fn drive_targets(&self) -> [f32; ACT_DIM] {
-        self.core.targets
-    }
-
-    /// Drive gains in force (after any motor-strength perturbation), action order.
-    pub fn drive_gains(&self) -> [PdGains; ACT_DIM] {
-        self.core.gains
     }
 
     /// The box's pose, world.
@@ -499,26 +485,6 @@ impl TransportBox {
     /// Contact force on the box from the destination and the start table in the last physics step, N.
     pub fn table_box_forces(&self) -> [Vector; 2] {
         self.tables.map(|t| self.core.world.pair_contact_force(self.box_collider, t))
-    }
-
-    /// Control steps since the reset.
-    pub fn elapsed_steps(&self) -> u32 {
-        self.core.elapsed
-    }
-
-    /// Whether the simulation blew up in this episode (reported as a terminal fail).
-    pub fn diverged(&self) -> bool {
-        self.core.diverged
-    }
-
-    /// The world (read-only), for diagnostics.
-    pub fn world(&self) -> &World {
-        &self.core.world
-    }
-
-    /// The robot's handles and frames.
-    pub fn robot(&self) -> &Robot {
-        &self.core.robot
     }
 
     /// The box's collider.
@@ -554,16 +520,12 @@ pub fn tcp_poses_at(robot: &Robot, q: &[f32]) -> [Pose; 2] {
 /// checkpoints, `common::resume`).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct TransportBoxState {
-    /// rapier's state and the joint and observation buffers.
+    /// rapier's state, the joint and observation buffers and the episode's clock.
     pub episode: EpisodeState,
-    /// Steps of the running episode.
-    pub elapsed: u32,
     /// Reward terms of the last step.
     pub terms: RewardTerms,
     /// Contact forces on the hands in the last step.
     pub hand_forces: [f32; 2],
-    /// The episode diverged.
-    pub diverged: bool,
 }
 
 impl Task for TransportBox {
@@ -641,23 +603,15 @@ impl Task for TransportBox {
     fn state(&self) -> TaskState {
         TaskState::encode(
             TaskName::TransportBox,
-            &TransportBoxState {
-                episode: self.core.save(),
-                elapsed: self.core.elapsed,
-                terms: self.terms,
-                hand_forces: self.hand_forces,
-                diverged: self.core.diverged,
-            },
+            &TransportBoxState { episode: self.core.save(), terms: self.terms, hand_forces: self.hand_forces },
         )
     }
 
     fn restore_state(&mut self, saved: &TaskState) -> Result<(), SimError> {
         let s: TransportBoxState = saved.decode(TaskName::TransportBox)?;
         self.core.restore("transport-box", &s.episode)?;
-        self.core.elapsed = s.elapsed;
         self.terms = s.terms;
         self.hand_forces = s.hand_forces;
-        self.core.diverged = s.diverged;
         Ok(())
     }
 }
