@@ -13,13 +13,13 @@
 use anyhow::Context;
 use common::config::RunConfig;
 use common::wire::{Action, Step};
-use learner_proc::stream::{LearnerCheckpoint, LearnerStream};
+use learner_proc::responder::{LearnerCheckpoint, Responder};
 use sim_proc::stream::{SimCheckpoint, TrainingWorld};
 
 /// The run's world and learner, and the state every probe starts from.
 pub struct Gauge {
     world: TrainingWorld,
-    stream: LearnerStream,
+    stream: Responder,
     world_start: SimCheckpoint,
     stream_start: LearnerCheckpoint,
     step_start: Step,
@@ -40,7 +40,7 @@ impl Gauge {
         cfg.checkpoint.every = 0;
         let mut world = TrainingWorld::new(&cfg, None).context("building the gauge's world")?;
         let mut stream =
-            LearnerStream::new(&cfg, world.obs_dim(), world.act_dim()).context("building the gauge's learner")?;
+            Responder::new(&cfg, world.obs_dim(), world.act_dim()).context("building the gauge's learner")?;
         let (mut step, mut action) = (Step::empty(), Action::empty());
         world.begin(&mut step);
         for _ in 0..Self::WARMUP {
@@ -71,7 +71,7 @@ impl Gauge {
 /// The learner handles `step`, the world applies its answer and writes the next step.
 fn lockstep(
     world: &mut TrainingWorld,
-    stream: &mut LearnerStream,
+    stream: &mut Responder,
     step: &mut Step,
     action: &mut Action,
 ) -> anyhow::Result<()> {

@@ -13,7 +13,7 @@ use common::ipc;
 use common::records::{EpisodesCsv, EvalCsv, Latency, StreamTiming};
 use common::wire::{Action, EvalReport, SnapshotHeader, Step};
 use eval_proc::Evaluator;
-use learner_proc::stream::LearnerStream;
+use learner_proc::responder::Responder;
 use sim_proc::stream::{Advance, TrainingWorld};
 
 use crate::run_dir::{RunDir, RunMode, RunStatus, RunSummary, last_success_rate};
@@ -26,7 +26,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
     let cfg = &run.cfg;
     crate::run_dir::check_free_space(cfg, &run.dir)?;
     let mut world = TrainingWorld::new(cfg, Some(EpisodesCsv::create(&run.dir.join("episodes.csv"))?))?;
-    let mut stream = LearnerStream::new(cfg, world.obs_dim(), world.act_dim())?;
+    let mut stream = Responder::new(cfg, world.obs_dim(), world.act_dim())?;
 
     // Evaluation thread: owns its world and eval.csv; results come back for the progress display.
     let (snap_tx, snap_rx) = mpsc::sync_channel::<(SnapshotHeader, Vec<f32>)>(cfg.eval.queue);
@@ -49,7 +49,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
     let mut progress = Progress::new(cfg.steps, progress, &cfg.experiment);
     let mut step = Step::empty();
     let mut action = Action::empty();
-    let publish = move |stream: &mut LearnerStream, latency: &mut Latency| -> anyhow::Result<()> {
+    let publish = move |stream: &mut Responder, latency: &mut Latency| -> anyhow::Result<()> {
         if let Some(h) = stream.snapshot_due() {
             let t0 = Instant::now();
             snap_tx.send((h, stream.snapshot_payload()?.to_vec())).context("evaluation thread stopped")?;

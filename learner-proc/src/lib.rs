@@ -26,7 +26,7 @@ pub mod partner;
 pub mod ppo;
 pub mod ppo_stream;
 pub mod reference;
-pub mod stream;
+pub mod responder;
 pub mod stream_ac;
 
 pub use cbp::Replacement;

@@ -1,6 +1,6 @@
 //! learner-proc: consumes every transition for an immediate Stream-AC update and answers with the next
 //! action; publishes actor snapshots for eval-proc on schedule (docs/architecture.md). A thin loop over
-//! [`learner_proc::stream::LearnerStream`].
+//! [`learner_proc::responder::Responder`].
 
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,7 +14,7 @@ use common::process::{EXIT_INTERRUPTED, ProcArgs};
 use common::records::{Latency, StreamTiming};
 use common::resume::{self, Part};
 use common::wire::{Action, PROTOCOL_VERSION, Status, snapshot_len};
-use learner_proc::stream::{LearnerCheckpoint, LearnerStream, StreamError};
+use learner_proc::responder::{LearnerCheckpoint, Responder, StreamError};
 
 /// The process's main loop; its exit code.
 pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
@@ -22,7 +22,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     let stop = args.termination_flag();
     let cfg = RunConfig::load(&args.config_path())?;
     let (obs_dim, act_dim) = cfg.task.dims();
-    let mut stream = LearnerStream::new(&cfg, obs_dim, act_dim)?;
+    let mut stream = Responder::new(&cfg, obs_dim, act_dim)?;
     // The world steps while we wait for it: finish each update and start the next in that time.
     stream.set_use_world_time(true);
     if let Some(v) = args.protocol_version {
@@ -64,7 +64,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     let mut latency = Latency::new();
     let mut last_status = Instant::now();
     // Publish a due snapshot, waiting for eval-proc if its queue is full (never dropping one).
-    let publish = |stream: &mut LearnerStream, latency: &mut Latency| -> anyhow::Result<()> {
+    let publish = |stream: &mut Responder, latency: &mut Latency| -> anyhow::Result<()> {
         while let Some(r) = ports.reports.try_receive()? {
             r.validate()?;
             stream.evaluated(r.index)?;
@@ -210,7 +210,7 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Shutdown on SIGTERM/SIGINT: keep what was learned so far, then exit 130.
-fn interrupted(args: &ProcArgs, stream: &mut LearnerStream, latency: &Latency) -> anyhow::Result<ExitCode> {
+fn interrupted(args: &ProcArgs, stream: &mut Responder, latency: &Latency) -> anyhow::Result<ExitCode> {
     let path = args.run_dir.join("interrupted.safetensors");
     stream.learner().save(&path)?;
     latency.write(&args.run_dir, "learner")?;

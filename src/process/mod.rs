@@ -10,7 +10,7 @@
 use std::process::ExitCode;
 
 use common::process::{EXIT_DIVERGED, ProcArgs, init_logging};
-use learner_proc::stream::StreamError;
+use learner_proc::responder::StreamError;
 
 pub mod eval;
 pub mod learner;

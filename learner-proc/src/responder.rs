@@ -8,7 +8,7 @@
 //! * overlapped (`pipeline.overlap`): sample `a' ~ π(s')` with the *pre-update* weights, answer at once,
 //!   then update while the world steps. The behaviour policy then lags the learned one by one update.
 //!
-//! In lockstep, learner-proc also uses the time the world steps ([`LearnerStream::set_use_world_time`]):
+//! In lockstep, learner-proc also uses the time the world steps ([`Responder::set_use_world_time`]):
 //! it answers once δ and the actor's step are done and runs the critic's step, and what of the next
 //! update needs no new data, before the next step arrives. That changes when work is done, not what.
 
@@ -124,7 +124,7 @@ pub struct LearnerCheckpoint {
 /// What the learner did with a step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Handled {
-    /// An update was made (or, in overlapped mode, is pending in [`LearnerStream::finish_step`]).
+    /// An update was made (or, in overlapped mode, is pending in [`Responder::finish_step`]).
     pub transition: bool,
     /// The step ended an episode.
     pub episode_end: bool,
@@ -139,8 +139,10 @@ struct Pending {
     truncated: bool,
 }
 
-/// Learner plus the stream bookkeeping around it.
-pub struct LearnerStream {
+/// The learner-proc end of the stream: it answers each [`Step`] with an [`Action`], learning from the
+/// transition the step completes, and keeps the stream's bookkeeping (sequence, episodes, snapshots,
+/// checkpoints) around the [`Learner`].
+pub struct Responder {
     learner: Learner,
     steps_total: u64,
     overlap: bool,
@@ -180,7 +182,7 @@ pub struct LearnerStream {
     checkpoint_due: bool,
 }
 
-impl LearnerStream {
+impl Responder {
     /// A learner for `cfg` on a task with the given sizes.
     pub fn new(cfg: &RunConfig, obs_dim: usize, act_dim: usize) -> Result<Self, StreamError> {
         let arch = cfg.arch(obs_dim, act_dim);
