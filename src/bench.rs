@@ -6,7 +6,7 @@
 //! * `bridge`: round trips through the Python bridge to a world without physics, against `ipc`'s
 //!   Rust echo peer in the same mode.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
@@ -219,11 +219,6 @@ pub fn pipeline(
         println!("{:<26} {:>10.0} {:>13.2}x", r.label, r.steps_per_second, r.steps_per_second / baseline);
     }
     Ok(results)
-}
-
-/// Default output directory of benchmark runs.
-pub fn default_out() -> PathBuf {
-    PathBuf::from("runs/bench")
 }
 
 /// Round trips of one mode through the Python bridge and, measured right after it, through the Rust

@@ -138,11 +138,6 @@ impl Env {
         Ok(())
     }
 
-    /// The stream step last set.
-    pub fn stream_step(&self) -> u64 {
-        self.t
-    }
-
     /// Adaptation iff any perturbation is active at the current stream step.
     pub fn phase(&self) -> Phase {
         if self.active.iter().any(|&a| a) { Phase::Adaptation } else { Phase::WarmStart }

@@ -452,11 +452,6 @@ impl PushCube {
         self.goal_offset
     }
 
-    /// Total contact force on the cube from the finger colliders in the last physics step, N.
-    pub fn finger_cube_force(&self) -> f32 {
-        self.fingers.iter().map(|&f| self.core.world.pair_contact_force(self.cube_collider, f)).sum::<Vector>().length()
-    }
-
     /// Contact force on the cube from the table in the last physics step, N.
     pub fn table_cube_force(&self) -> Vector {
         self.core.world.pair_contact_force(self.cube_collider, self.table)
