@@ -35,11 +35,16 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
     let ck = common::nn::load_checkpoint(path, &arch).map_err(|e| {
         anyhow::anyhow!(
             "learner.pretrained: {e}\n  this config's networks: {obs} observations ({}) → {} × {} hidden units \
-             (learner.hidden_layers × learner.hidden){} → {act} actions",
+             (learner.hidden_layers × learner.hidden){}{} → {act} actions",
             cfg.task.name.name(),
             arch.hidden_layers,
             arch.hidden,
-            if arch.layer_norm { " with LayerNorm (learner.method)" } else { "" },
+            match arch.layer_norm {
+                common::nn::LayerNorm::None => "",
+                common::nn::LayerNorm::Affine => " with LayerNorm (learner.method, learner.layer_norm)",
+                common::nn::LayerNorm::Plain => " with LayerNorm without gain and shift (learner.layer_norm)",
+            },
+            if arch.activation == common::nn::Activation::Tanh { "" } else { ", leaky ReLU (learner.activation)" },
         )
     })?;
     let world = sim_proc::tasks::world_version(cfg.task.name);

@@ -47,7 +47,7 @@ fn checkpoint(path: &Path, arch: &Arch, meta: &[(&str, &str)]) {
 #[test]
 fn unusable_pretrained_checkpoints_are_refused_before_any_process_starts() {
     let dir = support::scratch("bad-pretrained");
-    let quadruped = Arch { obs_dim: 35, act_dim: 12, hidden: 256, hidden_layers: 3, layer_norm: false };
+    let quadruped = Arch::paper(35, 12, false);
 
     let e = refused(&dir, &dir.join("missing.safetensors"));
     assert!(e.contains("does not exist"), "{e}");

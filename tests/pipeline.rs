@@ -398,7 +398,7 @@ fn a_peer_with_another_architecture_is_refused() {
     let ids: Vec<String> = [256usize, 128]
         .iter()
         .map(|h| {
-            let a = common::nn::Arch { obs_dim: 35, act_dim: 12, hidden: *h, hidden_layers: 3, layer_norm: false };
+            let a = common::nn::Arch::mlp(35, 12, *h, 3, common::nn::LayerNorm::None);
             format!("{:#018x}", a.id())
         })
         .collect();

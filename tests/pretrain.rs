@@ -58,7 +58,7 @@ fn interrupted_then_resumed_pretraining_matches_an_uninterrupted_run() {
     let dir = std::env::temp_dir().join(format!("streamrl-pretrain-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let arch = Arch { obs_dim: 35, act_dim: 12, hidden: 32, hidden_layers: 2, layer_norm: false };
+    let arch = Arch::mlp(35, 12, 32, 2, common::nn::LayerNorm::None);
 
     let whole = tiny(&dir, "whole");
     let r = pretrain(&whole, &[]);

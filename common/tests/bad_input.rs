@@ -220,7 +220,7 @@ proptest! {
 /// mutation inside a weight, a checkpoint), never a panic.
 #[test]
 fn corrupted_checkpoints_are_errors_not_panics() {
-    let arch = Arch { obs_dim: 5, act_dim: 2, hidden: 8, hidden_layers: 2, layer_norm: true };
+    let arch = Arch::mlp(5, 2, 8, 2, common::nn::LayerNorm::Affine);
     let dir = std::env::temp_dir().join(format!("streamrl-bad-ckpt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let good = dir.join("good.safetensors");

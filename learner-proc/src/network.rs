@@ -12,7 +12,7 @@
 //! every step. `update` reuses `act`'s forward pass only when it is for the same input under the
 //! same weights, so it is exact in any call order.
 
-use common::nn::kernels::{NoApply, layer_norm_backward, tanh_backward};
+use common::nn::kernels::{NoApply, activation_backward, layer_norm_backward, layer_norm_plain_backward};
 use common::nn::mlp::forward_k;
 use common::nn::{Activations, Isa, Layout};
 use serde::{Deserialize, Serialize};
@@ -401,10 +401,10 @@ impl Network {
             if l == 0 {
                 break;
             }
-            // Back through tanh (and LayerNorm) of hidden layer l − 1.
+            // Back through the activation (and LayerNorm) of hidden layer l − 1.
             let below = &layout.layers[l - 1];
             let h = below.fan_out;
-            tanh_backward(&gh[..h], acts.h(l - 1), &mut gy[..h]);
+            activation_backward(below.activation, &gh[..h], acts.h(l - 1), &mut gy[..h]);
             if let Some((gr, br)) = &below.ln {
                 let n = acts.n(l - 1);
                 for i in 0..h {
@@ -413,6 +413,8 @@ impl Network {
                 norm += vec_trace(isa, rule, trace, second_moment, gr.clone(), &tmp[..h]);
                 norm += vec_trace(isa, rule, trace, second_moment, br.clone(), &gy[..h]);
                 layer_norm_backward(&gy[..h], n, &params[gr.clone()], acts.rstd[l - 1], &mut ga[..h]);
+            } else if below.plain_ln {
+                layer_norm_plain_backward(&gy[..h], acts.n(l - 1), acts.rstd[l - 1], &mut ga[..h]);
             } else {
                 ga[..h].copy_from_slice(&gy[..h]);
             }
@@ -493,7 +495,7 @@ impl Network {
             }
             for t in 0..k {
                 let acts = &slots[terms[t].0].acts;
-                tanh_backward(&gh[t][..h], acts.h(l - 1), &mut gy[..h]);
+                activation_backward(below.activation, &gh[t][..h], acts.h(l - 1), &mut gy[..h]);
                 if let Some((gr, br)) = &below.ln {
                     let n = acts.n(l - 1);
                     for i in 0..h {
@@ -502,6 +504,8 @@ impl Network {
                         grad.vec_grad[br.start + i] += gy[i];
                     }
                     layer_norm_backward(&gy[..h], n, &params[gr.clone()], acts.rstd[l - 1], &mut ga[t][..h]);
+                } else if below.plain_ln {
+                    layer_norm_plain_backward(&gy[..h], acts.n(l - 1), acts.rstd[l - 1], &mut ga[t][..h]);
                 } else {
                     ga[t][..h].copy_from_slice(&gy[..h]);
                 }

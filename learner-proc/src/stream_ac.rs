@@ -181,10 +181,14 @@ impl StreamLearner {
         }
         let isa = isa.checked()?;
         let method = cfg.method;
-        if method == Method::AdaptiveObGdCbp && arch.layer_norm {
+        if method == Method::AdaptiveObGdCbp && arch.layer_norm.is_on() {
             return Err(LearnerError::Arch(
                 "CBP on LayerNorm networks is not defined (SEED passes no ln_layer)".into(),
             ));
+        }
+        if method == Method::AdaptiveObGdCbp && !arch.is_paper_shape() {
+            // docs/algorithms/cbp.md's utilities are written for tanh features.
+            return Err(LearnerError::Arch("CBP runs tanh networks only (learner.activation)".into()));
         }
         let (actor_params, critic_params) = initial_weights(cfg, &arch, seed)?;
         let obgd = |kappa| ObGd { lr: cfg.lr(), gamma: cfg.gamma, lambda: cfg.lambda, kappa };

@@ -17,7 +17,7 @@ use support::*;
 const ENVS: usize = 16;
 
 fn arch() -> Arch {
-    Arch { obs_dim: 4, act_dim: 2, hidden: 64, hidden_layers: 2, layer_norm: false }
+    Arch::mlp(4, 2, 64, 2, common::nn::LayerNorm::None)
 }
 
 /// Vectorised PPO on `ENVS` point masses for `iterations` rollouts; mean return of the last 200 episodes.

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Method, PpoConfig, PpoSettings};
 use crate::nn::simd::Isa;
+use crate::nn::{Activation, LayerNorm};
 
 /// Method and hyperparameters. Options left unset take the method's paper default in
 /// [`super::RunConfig::resolve`]; the resolved file saved in the run directory has every value filled in.
@@ -24,6 +25,16 @@ pub struct LearnerConfig {
     /// Hidden layers (docs/algorithms/stream-ac.md (S1)–(S3): 3).
     #[serde(default = "d_hidden_layers")]
     pub hidden_layers: usize,
+    /// Hidden activation: `tanh` (the paper's, the default) or `leaky-relu` (slope 0.01, the
+    /// streaming-drl networks; docs/algorithms/stream-ac.md (S11)). Left out of the saved config at
+    /// its default, so that configs from before the option read and save as they did.
+    #[serde(default, skip_serializing_if = "is_tanh")]
+    pub activation: Activation,
+    /// LayerNorm before each hidden activation: `none`, `affine` (trained gain and shift, what
+    /// `adaptive-obgd+ln` has) or `plain` (none, the streaming-drl networks; docs/algorithms/stream-ac.md
+    /// (S12)). Unset, it follows the method ([`Self::layer_norm`]) and stays out of the saved config.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layer_norm: Option<LayerNorm>,
     /// Step size α (ObGD family 1.0, Adam 3e-8: [`Method::defaults`]).
     #[serde(default)]
     pub lr: Option<f32>,
@@ -86,6 +97,10 @@ pub struct LearnerConfig {
     pub isa: Isa,
 }
 
+fn is_tanh(a: &Activation) -> bool {
+    *a == Activation::Tanh
+}
+
 // Defaults of the method-independent fields; the network's are shared with `streamrl pretrain`.
 fn d_threads() -> usize {
     1
@@ -142,6 +157,12 @@ impl LearnerConfig {
     /// Step size (after [`Self::fill_defaults`]).
     pub fn lr(&self) -> f32 {
         self.lr.unwrap_or_else(|| self.method.defaults().lr)
+    }
+
+    /// The networks' LayerNorm: `learner.layer_norm` if given, else the method's (`affine` for
+    /// `adaptive-obgd+ln`, none otherwise).
+    pub fn layer_norm(&self) -> LayerNorm {
+        self.layer_norm.unwrap_or(if self.method.layer_norm() { LayerNorm::Affine } else { LayerNorm::None })
     }
 
     /// Entropy coefficient (after [`Self::fill_defaults`]).

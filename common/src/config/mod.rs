@@ -167,7 +167,8 @@ impl RunConfig {
             act_dim,
             hidden: self.learner.hidden,
             hidden_layers: self.learner.hidden_layers,
-            layer_norm: self.learner.method.layer_norm(),
+            layer_norm: self.learner.layer_norm(),
+            activation: self.learner.activation,
         }
     }
 }

@@ -107,13 +107,8 @@ impl PretrainConfig {
     /// The network architecture.
     pub fn arch(&self) -> crate::nn::Arch {
         let (obs_dim, act_dim) = self.task.dims();
-        crate::nn::Arch {
-            obs_dim,
-            act_dim,
-            hidden: self.hidden,
-            hidden_layers: self.hidden_layers,
-            layer_norm: self.layer_norm,
-        }
+        let ln = if self.layer_norm { crate::nn::LayerNorm::Affine } else { crate::nn::LayerNorm::None };
+        crate::nn::Arch::mlp(obs_dim, act_dim, self.hidden, self.hidden_layers, ln)
     }
 
     /// Serialise.

@@ -3,9 +3,11 @@
 
 use std::path::Path;
 
+use crate::nn::{Activation, LayerNorm};
+
 use super::{
-    CheckpointConfig, ConfigError, EvalConfig, LearnerConfig, Perturbation, PipelineConfig, PretrainConfig, RunConfig,
-    SupervisorConfig, TaskName, ppo::check_target_kl,
+    CheckpointConfig, ConfigError, EvalConfig, LearnerConfig, Method, Perturbation, PipelineConfig, PretrainConfig,
+    RunConfig, SupervisorConfig, TaskName, ppo::check_target_kl,
 };
 
 /// Range checks whose errors name the config file and the field.
@@ -209,7 +211,45 @@ fn validate_learner(l: &LearnerConfig, c: &Checks) -> Result<(), ConfigError> {
     if l.hidden_layers == 0 || l.hidden_layers > 16 {
         return Err(c.invalid("learner.hidden_layers", format!("expected 1..=16 layers, got {}", l.hidden_layers)));
     }
-    c.at_most("learner.cbp.maturity", l.cbp.maturity.into(), 100_000_000, "steps")
+    c.at_most("learner.cbp.maturity", l.cbp.maturity.into(), 100_000_000, "steps")?;
+    validate_network_shape(l, c)
+}
+
+/// `learner.activation` and `learner.layer_norm` (docs/algorithms/stream-ac.md (S11), (S12)): what the
+/// method's networks can have.
+fn validate_network_shape(l: &LearnerConfig, c: &Checks) -> Result<(), ConfigError> {
+    let m = l.method;
+    if m.layer_norm() && l.layer_norm() == LayerNorm::None {
+        return Err(c.invalid(
+            "learner.layer_norm",
+            format!("`none` contradicts learner.method = \"{}\", whose networks carry LayerNorm", m.name()),
+        ));
+    }
+    // Batch PPO's minibatch passes and continual backprop's unit utilities are written for the paper's
+    // tanh networks (docs/algorithms/ppo.md, docs/algorithms/cbp.md).
+    let paper_only = m.is_ppo() || m == Method::AdaptiveObGdCbp;
+    if paper_only && l.activation != Activation::Tanh {
+        return Err(c.invalid(
+            "learner.activation",
+            format!("learner.method = \"{}\" runs tanh networks only, got \"{}\"", m.name(), l.activation.name()),
+        ));
+    }
+    if m == Method::AdaptiveObGdCbp && l.layer_norm().is_on() {
+        return Err(c.invalid(
+            "learner.layer_norm",
+            "continual backprop on LayerNorm networks is not defined (docs/algorithms/cbp.md); use \"none\"".into(),
+        ));
+    }
+    if m.is_ppo() && l.layer_norm() == LayerNorm::Plain {
+        return Err(c.invalid(
+            "learner.layer_norm",
+            format!(
+                "learner.method = \"{}\" has no LayerNorm without gain and shift; use \"none\" or \"affine\"",
+                m.name()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// `[learner.ppo]`: a written `target_kl` for every method, the whole table for the PPO methods.

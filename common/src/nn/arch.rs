@@ -1,9 +1,10 @@
 //! The network architecture shared by learner, eval and checkpoints, and the flat parameter layout.
 //!
 //! docs/algorithms/stream-ac.md (S1)–(S3): actor mean and critic are each
-//! `fc1 Linear(obs,H) → [ln1] → tanh → fc2 Linear(H,H) → [ln2] → tanh → fc3 Linear(H,H) → [ln3] → tanh → head`,
+//! `fc1 Linear(obs,H) → [ln1] → f → fc2 Linear(H,H) → [ln2] → f → fc3 Linear(H,H) → [ln3] → f → head`,
 //! with head `fc4 Linear(H,act)` (actor) or `value Linear(H,1)` (critic); the actor also owns a
-//! state-independent `actor_logstd` of length `act`.
+//! state-independent `actor_logstd` of length `act`. The activation `f` is tanh (the paper) or leaky
+//! ReLU (S11), and the LayerNorm, if any, has a trained gain and shift or none (S12).
 //!
 //! All parameters of one network live in one contiguous `Vec<f32>`, laid out tensor after tensor in the
 //! order of [`Arch::actor_tensors`] / [`Arch::critic_tensors`]; weights are row-major `[out, in]`, as in
@@ -75,7 +76,60 @@ impl TensorSpec {
     }
 }
 
-/// Network sizes; everything else about the architecture is fixed (docs/algorithms/stream-ac.md (S1)).
+/// The hidden layers' activation `f` (docs/algorithms/stream-ac.md (S1), (S11)).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Activation {
+    /// tanh, the paper's.
+    #[default]
+    Tanh,
+    /// Leaky ReLU with PyTorch's default slope [`LEAKY_RELU_SLOPE`] (the streaming-drl networks, (S11)).
+    LeakyRelu,
+}
+
+impl Activation {
+    /// Config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Activation::Tanh => "tanh",
+            Activation::LeakyRelu => "leaky-relu",
+        }
+    }
+}
+
+/// Leaky ReLU's slope for negative inputs: PyTorch's `negative_slope` default (S11).
+pub const LEAKY_RELU_SLOPE: f32 = 0.01;
+
+/// The LayerNorm before each hidden activation (docs/algorithms/layernorm.md; docs/algorithms/stream-ac.md (S12)).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LayerNorm {
+    /// No LayerNorm.
+    #[default]
+    None,
+    /// `nn.LayerNorm(H)`: normalise, then a trained gain and shift (L2) — `adaptive-obgd+ln`'s.
+    Affine,
+    /// `F.layer_norm(x, x.size())`: normalise only, no parameters (S12) — the streaming-drl networks'.
+    Plain,
+}
+
+impl LayerNorm {
+    /// Config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            LayerNorm::None => "none",
+            LayerNorm::Affine => "affine",
+            LayerNorm::Plain => "plain",
+        }
+    }
+
+    /// Whether the hidden layers are normalised at all.
+    pub fn is_on(self) -> bool {
+        self != LayerNorm::None
+    }
+}
+
+/// Network sizes and shape options (docs/algorithms/stream-ac.md (S1), (S11), (S12)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Arch {
     /// Observation length.
@@ -86,26 +140,45 @@ pub struct Arch {
     pub hidden: usize,
     /// Number of hidden layers (3 in the paper).
     pub hidden_layers: usize,
-    /// LayerNorm (with affine, eps 1e-5) before each hidden tanh.
-    pub layer_norm: bool,
+    /// LayerNorm (eps 1e-5) before each hidden activation, with or without gain and shift.
+    pub layer_norm: LayerNorm,
+    /// The hidden activation.
+    pub activation: Activation,
 }
 
 /// LayerNorm epsilon, PyTorch's default (docs/algorithms/layernorm.md).
 pub const LN_EPS: f32 = 1e-5;
 
 impl Arch {
-    /// The paper's network (3 × 256, tanh) for the given task sizes.
+    /// The paper's network (3 × 256, tanh, LayerNorm with gain and shift if `layer_norm`) for the
+    /// given task sizes.
     pub fn paper(obs_dim: usize, act_dim: usize, layer_norm: bool) -> Self {
-        Self { obs_dim, act_dim, hidden: 256, hidden_layers: 3, layer_norm }
+        Self::mlp(obs_dim, act_dim, 256, 3, if layer_norm { LayerNorm::Affine } else { LayerNorm::None })
+    }
+
+    /// A tanh network of the given sizes.
+    pub fn mlp(obs_dim: usize, act_dim: usize, hidden: usize, hidden_layers: usize, layer_norm: LayerNorm) -> Self {
+        Self { obs_dim, act_dim, hidden, hidden_layers, layer_norm, activation: Activation::Tanh }
+    }
+
+    /// Whether every shape option is the paper's (tanh, and LayerNorm if any with gain and shift):
+    /// the networks that batch PPO and continual backprop are defined for.
+    pub fn is_paper_shape(&self) -> bool {
+        self.activation == Activation::Tanh && self.layer_norm != LayerNorm::Plain
     }
 
     /// A stable 64-bit identifier of the architecture, carried in every weight snapshot so that a peer
     /// built for another network refuses it. Layout: version(8) | ln(1) | layers(7) | hidden(16) |
-    /// obs(16) | act(16).
+    /// obs(16) | act(16); the version byte is 1 with the shape options in its upper bits (bit 57:
+    /// LayerNorm without gain and shift, bit 58: leaky ReLU), so that the paper's networks keep the
+    /// ids they had before those options existed.
     pub fn id(&self) -> u64 {
         const LAYOUT_VERSION: u64 = 1;
-        (LAYOUT_VERSION << 56)
-            | ((self.layer_norm as u64) << 55)
+        let plain = (self.layer_norm == LayerNorm::Plain) as u64;
+        let leaky = (self.activation == Activation::LeakyRelu) as u64;
+        let version = LAYOUT_VERSION | plain << 1 | leaky << 2;
+        (version << 56)
+            | ((self.layer_norm.is_on() as u64) << 55)
             | ((self.hidden_layers as u64 & 0x7f) << 48)
             | ((self.hidden as u64 & 0xffff) << 32)
             | ((self.obs_dim as u64 & 0xffff) << 16)
@@ -150,7 +223,7 @@ impl Arch {
             };
             push(format!("{prefix}.{lname}.weight"), TensorRole::Weight { layer }, vec![fan_out, fan_in]);
             push(format!("{prefix}.{lname}.bias"), TensorRole::Bias { layer }, vec![fan_out]);
-            if self.layer_norm && layer < self.hidden_layers {
+            if self.layer_norm == LayerNorm::Affine && layer < self.hidden_layers {
                 let ln = format!("{prefix}.ln{}", layer + 1);
                 push(format!("{ln}.weight"), TensorRole::LnWeight { layer }, vec![fan_out]);
                 push(format!("{ln}.bias"), TensorRole::LnBias { layer }, vec![fan_out]);
@@ -203,5 +276,23 @@ mod tests {
         assert_eq!(ln.actor_param_count(), a.actor_param_count() + 3 * 2 * 256);
         assert!(ln.critic_tensors().iter().any(|t| t.name == "critic.ln3.bias"));
         assert_ne!(a.id(), ln.id());
+    }
+
+    #[test]
+    fn shape_options_change_the_id_but_not_the_paper_ids() {
+        // The paper's ids, as peers built before the shape options computed them.
+        assert_eq!(Arch::paper(35, 12, false).id(), 0x0103_0100_0023_000c);
+        assert_eq!(Arch::paper(35, 12, true).id(), 0x0183_0100_0023_000c);
+        let plain = Arch { layer_norm: LayerNorm::Plain, ..Arch::paper(35, 12, false) };
+        let leaky = Arch { activation: Activation::LeakyRelu, ..Arch::paper(35, 12, false) };
+        let both = Arch { activation: Activation::LeakyRelu, ..plain };
+        let ids = [Arch::paper(35, 12, false).id(), Arch::paper(35, 12, true).id(), plain.id(), leaky.id(), both.id()];
+        for i in 0..ids.len() {
+            for j in 0..i {
+                assert_ne!(ids[i], ids[j], "{i} vs {j}");
+            }
+        }
+        // LayerNorm without gain and shift has no parameters: the tensors are those of no LayerNorm.
+        assert_eq!(plain.actor_tensors(), Arch::paper(35, 12, false).actor_tensors());
     }
 }

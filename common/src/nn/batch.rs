@@ -120,7 +120,9 @@ pub fn forward_batch<'a>(
     acts.input.clear();
     acts.input.extend_from_slice(x);
     acts.hidden.resize_with(hl, Vec::new);
-    let ln = arch.layer_norm;
+    // Batch PPO runs the paper's networks only (config validation refuses the other shapes).
+    assert!(arch.is_paper_shape(), "batched passes are for tanh networks with affine or no LayerNorm");
+    let ln = arch.layer_norm.is_on();
     acts.normed.resize_with(if ln { hl } else { 0 }, Vec::new);
     acts.rstd.resize_with(if ln { hl } else { 0 }, Vec::new);
     for (l, layer) in layout.layers.iter().enumerate() {
@@ -237,14 +239,14 @@ pub fn backward_batch(
 mod tests {
     use super::*;
     use crate::nn::mlp::{Activations, backward_reference, forward};
-    use crate::nn::{Arch, Net, init_actor};
+    use crate::nn::{Arch, LayerNorm, Net, init_actor};
     use crate::rng::{Role, rng_for};
 
     /// The batch passes equal the single-sample reference, row by row (forward) and summed (backward).
     #[test]
     fn batch_matches_single_sample_reference() {
         for ln in [false, true] {
-            let arch = Arch { obs_dim: 7, act_dim: 3, hidden: 16, hidden_layers: 3, layer_norm: ln };
+            let arch = Arch::mlp(7, 3, 16, 3, if ln { LayerNorm::Affine } else { LayerNorm::None });
             let layout = Layout::new(&arch, Net::Actor);
             let mut rng = rng_for(1, Role::Init, 0);
             let mut params = init_actor(&arch, 0.0, -0.5, &mut rng);
@@ -300,7 +302,7 @@ mod tests {
     /// The bits depend neither on the thread count nor on how rows fall into blocks of four.
     #[test]
     fn threads_do_not_change_the_bits() {
-        let arch = Arch { obs_dim: 7, act_dim: 3, hidden: 24, hidden_layers: 2, layer_norm: true };
+        let arch = Arch::mlp(7, 3, 24, 2, LayerNorm::Affine);
         let layout = Layout::new(&arch, Net::Actor);
         let params = init_actor(&arch, 0.0, -0.5, &mut rng_for(2, Role::Init, 0));
         let rows = 13;

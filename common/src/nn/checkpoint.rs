@@ -11,6 +11,12 @@
 //!
 //! `actor_logstd` may also be stored flat as `[act]`. Anything else — a missing or extra tensor, another
 //! shape or dtype — is an error naming the file and the tensor.
+//!
+//! The shape options that leave the tensors as they are (docs/algorithms/stream-ac.md (S11), (S12)) are
+//! recorded in the metadata, `streamrl.activation` and `streamrl.layer_norm`, each written only when it
+//! is not the paper's (so the paper's checkpoints are byte for byte what they were); a file without
+//! them holds a tanh network whose LayerNorm, if any, has gain and shift. A file recording another
+//! shape than the run's network is refused.
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -18,7 +24,12 @@ use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, View};
 
-use super::arch::{Arch, TensorRole, TensorSpec};
+use super::arch::{Activation, Arch, LayerNorm, TensorRole, TensorSpec};
+
+/// Metadata key of the activation (written only when it is not tanh).
+pub const ACTIVATION_KEY: &str = "streamrl.activation";
+/// Metadata key of a LayerNorm without gain and shift (written only for `plain`).
+pub const LAYER_NORM_KEY: &str = "streamrl.layer_norm";
 
 /// A network or checkpoint problem; every variant names what it is about.
 #[derive(Debug, thiserror::Error)]
@@ -79,6 +90,20 @@ pub enum NnError {
         /// Tensor name.
         name: String,
         /// Dtype in the file.
+        found: String,
+    },
+    /// The file's network has another shape option than the architecture.
+    #[error(
+        "{path}: the checkpoint's network has {field} = \"{found}\", the run's has \"{expected}\" (learner.{field})"
+    )]
+    ArchOption {
+        /// File.
+        path: PathBuf,
+        /// The option, `activation` or `layer_norm`.
+        field: &'static str,
+        /// The run's value.
+        expected: &'static str,
+        /// The file's value.
         found: String,
     },
     /// A parameter vector has the wrong length for the architecture.
@@ -150,6 +175,7 @@ pub fn save_checkpoint(
     }
     let mut meta = metadata.clone();
     meta.entry("format".into()).or_insert_with(|| "pt".into());
+    meta.extend(shape_metadata(arch));
     let bytes = serialize_sorted(views, &meta);
     crate::records::write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
 }
@@ -231,6 +257,47 @@ fn serialize_sorted(mut views: Vec<(String, F32View)>, meta: &BTreeMap<String, S
     out
 }
 
+/// The metadata entries that record `arch`'s non-default shape options (none for the paper's networks).
+pub fn shape_metadata(arch: &Arch) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    if arch.activation != Activation::Tanh {
+        out.push((ACTIVATION_KEY.to_string(), arch.activation.name().to_string()));
+    }
+    if arch.layer_norm == LayerNorm::Plain {
+        out.push((LAYER_NORM_KEY.to_string(), arch.layer_norm.name().to_string()));
+    }
+    out
+}
+
+/// Refuse a file whose recorded shape options are not `arch`'s. The LayerNorm with gain and shift is
+/// told by its tensors; only `plain` needs the key.
+fn check_shape_options(path: &Path, arch: &Arch, metadata: &BTreeMap<String, String>) -> Result<(), NnError> {
+    let activation = metadata.get(ACTIVATION_KEY).map_or(Activation::Tanh.name(), String::as_str);
+    if activation != arch.activation.name() {
+        return Err(NnError::ArchOption {
+            path: path.to_path_buf(),
+            field: "activation",
+            expected: arch.activation.name(),
+            found: activation.to_string(),
+        });
+    }
+    let plain = metadata.get(LAYER_NORM_KEY).map(String::as_str);
+    let file_plain = plain == Some(LayerNorm::Plain.name());
+    if let Some(other) = plain.filter(|_| !file_plain) {
+        return Err(NnError::Format { path: path.to_path_buf(), message: format!("{LAYER_NORM_KEY} = {other:?}") });
+    }
+    if file_plain != (arch.layer_norm == LayerNorm::Plain) {
+        let found = if file_plain { LayerNorm::Plain.name() } else { "none or affine" };
+        return Err(NnError::ArchOption {
+            path: path.to_path_buf(),
+            field: "layer_norm",
+            expected: arch.layer_norm.name(),
+            found: found.to_string(),
+        });
+    }
+    Ok(())
+}
+
 fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), NnError> {
     if expected == found { Ok(()) } else { Err(NnError::Length { what, expected, found }) }
 }
@@ -240,6 +307,7 @@ pub fn load_checkpoint(path: &Path, arch: &Arch) -> Result<Checkpoint, NnError> 
     let p = || path.to_path_buf();
     let (bytes, metadata) = read_with_metadata(path)?;
     let st = SafeTensors::deserialize(&bytes).map_err(|e| NnError::Format { path: p(), message: e.to_string() })?;
+    check_shape_options(path, arch, &metadata)?;
 
     let names: Vec<String> = st.names().into_iter().map(str::to_string).collect();
     let prefixed = names.iter().any(|n| n.starts_with("actor_mean."));
@@ -369,6 +437,32 @@ mod tests {
         // Wrong length on save.
         let e = save_checkpoint(&path, &arch, &actor[1..], None, &BTreeMap::new()).unwrap_err().to_string();
         assert!(e.contains("actor") && e.contains(&format!("{}", actor.len())), "{e}");
+    }
+
+    #[test]
+    fn another_activation_or_layer_norm_is_refused() {
+        use crate::nn::{Activation, LayerNorm};
+        let paper = Arch::paper(35, 12, false);
+        let leaky = Arch { activation: Activation::LeakyRelu, layer_norm: LayerNorm::Plain, ..paper };
+        let actor = init_actor(&leaky, 0.9, -0.5, &mut rng_for(1, Role::Init, 0));
+        let path = tmp("shape.safetensors");
+        save_checkpoint(&path, &leaky, &actor, None, &BTreeMap::new()).unwrap();
+        let c = load_checkpoint(&path, &leaky).unwrap();
+        assert_eq!(c.metadata.get(ACTIVATION_KEY).map(String::as_str), Some("leaky-relu"));
+        assert_eq!(c.metadata.get(LAYER_NORM_KEY).map(String::as_str), Some("plain"));
+        let e = load_checkpoint(&path, &paper).unwrap_err().to_string();
+        assert!(
+            e.contains("activation = \"leaky-relu\"") && e.contains("\"tanh\"") && e.contains("learner.activation"),
+            "{e}"
+        );
+        let tanh_plain = Arch { layer_norm: LayerNorm::Plain, ..paper };
+        let e = load_checkpoint(&path, &tanh_plain).unwrap_err().to_string();
+        assert!(e.contains("activation"), "{e}");
+        // A paper checkpoint (no keys) into a network without gain and shift.
+        save_checkpoint(&path, &paper, &actor, None, &BTreeMap::new()).unwrap();
+        let e = load_checkpoint(&path, &tanh_plain).unwrap_err().to_string();
+        assert!(e.contains("layer_norm = \"none or affine\"") && e.contains("\"plain\""), "{e}");
+        assert!(load_checkpoint(&path, &paper).unwrap().metadata.keys().all(|k| !k.starts_with("streamrl.")));
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! [`super::PolicyEval`], the learner's fused passes, one column or two — therefore gives the same
 //! bits for the same weights and input on the same ISA.
 
+use super::arch::{Activation, LEAKY_RELU_SLOPE};
 use super::simd::{Isa, Simd};
 use crate::multiversion;
 
@@ -246,6 +247,70 @@ multiversion!(
     pub fn tanh_inplace[](x: &mut [f32]) -> () = tanh_impl[]
 );
 
+/// `x ← leaky_relu(x)` element-wise as PyTorch computes it (docs/algorithms/stream-ac.md (S11)):
+/// `x` where `x > 0`, else `0.01·x` (NaN stays NaN). One multiply, so every ISA gives the same bits.
+pub fn leaky_relu_inplace(x: &mut [f32]) {
+    for v in x.iter_mut() {
+        // NaN fails the test and stays NaN, as in PyTorch.
+        if *v <= 0.0 {
+            *v *= LEAKY_RELU_SLOPE;
+        }
+    }
+}
+
+/// `x ← f(x)` for the hidden activation `f` (docs/algorithms/stream-ac.md (S1), (S11)).
+pub fn activation_inplace(isa: Isa, f: Activation, x: &mut [f32]) {
+    match f {
+        Activation::Tanh => tanh_inplace(isa, x),
+        Activation::LeakyRelu => leaky_relu_inplace(x),
+    }
+}
+
+/// `gy = gh·f′` given the activation's output `h` (docs/algorithms/stream-ac.md (S11)): tanh's
+/// `1 − h²`; leaky ReLU's `1` where `h > 0`, else the slope (`h > 0` exactly where its input is, and
+/// PyTorch's backward takes the slope at 0).
+pub fn activation_backward(f: Activation, gh: &[f32], h: &[f32], gy: &mut [f32]) {
+    match f {
+        Activation::Tanh => tanh_backward(gh, h, gy),
+        Activation::LeakyRelu => {
+            for i in 0..gh.len() {
+                gy[i] = if h[i] > 0.0 { gh[i] } else { gh[i] * LEAKY_RELU_SLOPE };
+            }
+        }
+    }
+}
+
+/// LayerNorm without gain and shift in place (`F.layer_norm(x, x.size())`, docs/algorithms/stream-ac.md
+/// (S12)): `n = (a − mean)/sqrt(var + eps)` replaces `a` and goes to `normed` too, computed as
+/// [`layer_norm_forward`] computes `n`. Returns `1/sqrt(var + eps)`.
+pub fn layer_norm_plain_forward(a: &mut [f32], normed: &mut [f32], eps: f32) -> f32 {
+    let h = a.len() as f64;
+    let mean = a.iter().map(|&v| v as f64).sum::<f64>() / h;
+    let var = a.iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>() / h;
+    let rstd = 1.0 / (var + eps as f64).sqrt();
+    for i in 0..a.len() {
+        let n = ((a[i] as f64 - mean) * rstd) as f32;
+        normed[i] = n;
+        a[i] = n;
+    }
+    rstd as f32
+}
+
+/// Backward of [`layer_norm_plain_forward`] (docs/algorithms/stream-ac.md (S12)): (L4) with `γ = 1`,
+/// `ga = rstd·(gy − mean(gy) − n·mean(gy·n))`.
+pub fn layer_norm_plain_backward(gy: &[f32], normed: &[f32], rstd: f32, ga: &mut [f32]) {
+    let h = gy.len() as f64;
+    let (mut s1, mut s2) = (0.0f64, 0.0f64);
+    for i in 0..gy.len() {
+        s1 += gy[i] as f64;
+        s2 += gy[i] as f64 * normed[i] as f64;
+    }
+    let (m1, m2) = ((s1 / h) as f32, (s2 / h) as f32);
+    for i in 0..gy.len() {
+        ga[i] = rstd * (gy[i] - m1 - normed[i] * m2);
+    }
+}
+
 /// LayerNorm forward in place (PyTorch `nn.LayerNorm(H)`: biased variance, eps inside the sqrt,
 /// affine; docs/algorithms/layernorm.md (L1), (L2)): `n = (a − mean)/sqrt(var + eps)` goes to `normed`,
 /// `y = n·γ + β` replaces `a`.
@@ -336,6 +401,35 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn leaky_relu_is_pytorchs() {
+        let mut x = vec![2.0, -3.0, 0.0, -0.0, 1e-3, -1e-3, f32::NAN, f32::NEG_INFINITY];
+        leaky_relu_inplace(&mut x);
+        assert_eq!(&x[..6], &[2.0, -3.0 * 0.01, 0.0, 0.0, 1e-3, -1e-3 * 0.01]);
+        assert!(x[6].is_nan() && x[7] == f32::NEG_INFINITY, "{x:?}");
+        let (h, gh) = ([2.0, -3.0 * 0.01, 0.0], [1.0, 1.0, 2.0]);
+        let mut gy = [0.0; 3];
+        activation_backward(Activation::LeakyRelu, &gh, &h, &mut gy);
+        assert_eq!(gy, [1.0, 0.01, 2.0 * 0.01]);
+    }
+
+    #[test]
+    fn plain_layer_norm_is_affine_with_unit_gain() {
+        let h = 13;
+        let a0: Vec<f32> = (0..h).map(|i| (i as f32 * 0.9).cos() * 3.0 - 0.2).collect();
+        let gy: Vec<f32> = (0..h).map(|i| (i as f32 * 0.4).sin()).collect();
+        let (ones, zeros) = (vec![1.0; h], vec![0.0; h]);
+        let (mut a, mut b) = (a0.clone(), a0.clone());
+        let (mut na, mut nb) = (vec![0.0; h], vec![0.0; h]);
+        let ra = layer_norm_forward(&mut a, &ones, &zeros, &mut na, 1e-5);
+        let rb = layer_norm_plain_forward(&mut b, &mut nb, 1e-5);
+        assert_eq!((a.clone(), na.clone(), ra), (b.clone(), nb.clone(), rb));
+        let (mut ga, mut gb) = (vec![0.0; h], vec![0.0; h]);
+        layer_norm_backward(&gy, &na, &ones, ra, &mut ga);
+        layer_norm_plain_backward(&gy, &nb, rb, &mut gb);
+        assert_eq!(ga, gb);
     }
 
     #[test]

@@ -2,16 +2,19 @@
 //! one sample, the forward pass, and a plain (unfused) faer backward pass that the learner's fused
 //! kernels are checked against.
 //!
-//! Layer `l < hidden_layers`: `a = W_l x + b_l → [LayerNorm] → h_l = tanh(·)`; the head is linear.
+//! Layer `l < hidden_layers`: `a = W_l x + b_l → [LayerNorm] → h_l = f(·)`, `f` tanh or leaky ReLU
+//! (docs/algorithms/stream-ac.md (S11)), the LayerNorm with or without gain and shift ((S12)); the head
+//! is linear.
 
 use core::ops::Range;
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatMut, MatRef, Par};
 
-use super::arch::{Arch, LN_EPS, Net, TensorRole};
+use super::arch::{Activation, Arch, LN_EPS, LayerNorm, Net, TensorRole};
 use super::kernels::{
-    NoApply, RowApply, layer_norm_backward, layer_norm_forward, matvec, matvec_apply, tanh_backward, tanh_inplace,
+    NoApply, RowApply, activation_backward, activation_inplace, layer_norm_backward, layer_norm_forward,
+    layer_norm_plain_backward, layer_norm_plain_forward, matvec, matvec_apply,
 };
 use super::simd::Isa;
 
@@ -26,8 +29,13 @@ pub struct LayerLayout {
     pub weight: Range<usize>,
     /// `[fan_out]` bias.
     pub bias: Range<usize>,
-    /// LayerNorm gain and shift after this layer (hidden layers of LN networks only).
+    /// LayerNorm gain and shift after this layer (hidden layers of `layer_norm = "affine"` networks only).
     pub ln: Option<(Range<usize>, Range<usize>)>,
+    /// LayerNorm without gain and shift after this layer (hidden layers of `layer_norm = "plain"`
+    /// networks only, docs/algorithms/stream-ac.md (S12)).
+    pub plain_ln: bool,
+    /// The activation after this layer (hidden layers; the head is linear).
+    pub activation: Activation,
 }
 
 /// The layout of one network's flat parameter vector ([`Arch::actor_tensors`] order).
@@ -66,6 +74,8 @@ impl Layout {
                     weight: find(TensorRole::Weight { layer }).expect("arch has every weight"),
                     bias: find(TensorRole::Bias { layer }).expect("arch has every bias"),
                     ln,
+                    plain_ln: arch.layer_norm == LayerNorm::Plain && layer < arch.hidden_layers,
+                    activation: arch.activation,
                 }
             })
             .collect();
@@ -119,7 +129,7 @@ impl Layout {
 pub struct Activations {
     /// The network input (observation).
     pub input: Vec<f32>,
-    /// Post-tanh outputs of the hidden layers, `hidden_layers × H`.
+    /// Post-activation outputs of the hidden layers, `hidden_layers × H`.
     pub hidden: Vec<f32>,
     /// LayerNorm-normalised pre-activations `(a − mean)·rstd`, `hidden_layers × H` (empty without LN).
     pub normed: Vec<f32>,
@@ -134,7 +144,7 @@ impl Activations {
     /// Zeroed buffers for `layout`.
     pub fn new(layout: &Layout) -> Self {
         let a = &layout.arch;
-        let ln = a.layer_norm;
+        let ln = a.layer_norm.is_on();
         Self {
             input: vec![0.0; a.obs_dim],
             hidden: vec![0.0; a.hidden_layers * a.hidden],
@@ -167,14 +177,17 @@ impl Activations {
 }
 
 /// After the linear output of hidden layer `l` has been written to `acts.h_mut(l)`: LayerNorm (if
-/// any) and tanh in place. Shared by every forward pass so that they agree bit for bit.
+/// any) and the activation in place. Shared by every forward pass so that they agree bit for bit.
 pub fn finish_hidden(isa: Isa, layer: &LayerLayout, params: &[f32], acts: &mut Activations, l: usize) {
     let w = acts.width;
+    let (hidden, normed) = (&mut acts.hidden[l * w..(l + 1) * w], &mut acts.normed[..]);
     if let Some((g, b)) = &layer.ln {
-        let (hidden, normed) = (&mut acts.hidden[l * w..(l + 1) * w], &mut acts.normed[l * w..(l + 1) * w]);
+        let normed = &mut normed[l * w..(l + 1) * w];
         acts.rstd[l] = layer_norm_forward(hidden, &params[g.clone()], &params[b.clone()], normed, LN_EPS);
+    } else if layer.plain_ln {
+        acts.rstd[l] = layer_norm_plain_forward(hidden, &mut normed[l * w..(l + 1) * w], LN_EPS);
     }
-    tanh_inplace(isa, acts.h_mut(l));
+    activation_inplace(isa, layer.activation, hidden);
 }
 
 impl Activations {
@@ -275,7 +288,7 @@ pub fn backward_reference(layout: &Layout, params: &[f32], acts: &Activations, g
         if l == 0 {
             break;
         }
-        // gx = Wᵀ ga, then back through tanh (and LayerNorm) of hidden layer l − 1.
+        // gx = Wᵀ ga, then back through the activation (and LayerNorm) of hidden layer l − 1.
         let w = MatRef::from_row_major_slice(&params[layer.weight.clone()], layer.fan_out, layer.fan_in);
         let mut gh = vec![0.0f32; layer.fan_in];
         matmul(
@@ -288,7 +301,7 @@ pub fn backward_reference(layout: &Layout, params: &[f32], acts: &Activations, g
         );
         let below = &layout.layers[l - 1];
         let mut gy = vec![0.0f32; layer.fan_in];
-        tanh_backward(&gh, acts.h(l - 1), &mut gy);
+        activation_backward(below.activation, &gh, acts.h(l - 1), &mut gy);
         ga = vec![0.0f32; layer.fan_in];
         if let Some((gr, br)) = &below.ln {
             let n = acts.n(l - 1);
@@ -297,6 +310,8 @@ pub fn backward_reference(layout: &Layout, params: &[f32], acts: &Activations, g
                 grad[br.start + i] = gy[i];
             }
             layer_norm_backward(&gy, n, &params[gr.clone()], acts.rstd[l - 1], &mut ga);
+        } else if below.plain_ln {
+            layer_norm_plain_backward(&gy, acts.n(l - 1), acts.rstd[l - 1], &mut ga);
         } else {
             ga.copy_from_slice(&gy);
         }

@@ -17,7 +17,7 @@ pub mod mlp;
 pub mod policy;
 pub mod simd;
 
-pub use arch::{Arch, LN_EPS, Net, TensorRole, TensorSpec};
+pub use arch::{Activation, Arch, LEAKY_RELU_SLOPE, LN_EPS, LayerNorm, Net, TensorRole, TensorSpec};
 pub use checkpoint::{Checkpoint, NnError, load_checkpoint, load_tensors, save_checkpoint, save_tensors};
 pub use init::{init_actor, init_critic, sparse_init};
 pub use mlp::{Activations, LayerLayout, Layout};

@@ -1,10 +1,11 @@
 //! The networks of docs/algorithms/stream-ac.md (S1) with the LayerNorm of
-//! docs/algorithms/layernorm.md (L1)–(L4): layout, forward pass, backward pass.
+//! docs/algorithms/layernorm.md (L1)–(L4), or without its gain and shift (S12), and tanh or leaky ReLU
+//! (S11): layout, forward pass, backward pass.
 
 // Index loops read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
-use common::nn::{Arch, Net, TensorRole};
+use common::nn::{Activation, Arch, LEAKY_RELU_SLOPE, LayerNorm, Net, TensorRole};
 
 /// Where one linear layer's tensors start in a network's flat parameter vector (S1).
 #[derive(Debug, Clone)]
@@ -19,6 +20,8 @@ pub struct LayerIndex {
     pub bias: usize,
     /// Offsets of the LayerNorm gain and shift after this layer (hidden layers of `+ln` networks).
     pub ln: Option<(usize, usize)>,
+    /// (S12) A LayerNorm without gain and shift after this layer (hidden layers, `layer_norm = "plain"`).
+    pub plain_ln: bool,
 }
 
 /// The layout of one network (S1): its linear layers, input side first (the last is the head), and
@@ -29,6 +32,8 @@ pub struct NetIndex {
     pub layers: Vec<LayerIndex>,
     /// Offset of the actor's log-std ℓ (none for the critic).
     pub log_std: Option<usize>,
+    /// (S1), (S11) The hidden activation f.
+    pub activation: Activation,
     /// Action dimensions (actor) or 1 (critic).
     pub out_dim: usize,
     /// Number of parameters.
@@ -51,11 +56,18 @@ pub fn net_index(arch: &Arch, net: Net) -> NetIndex {
                 weight: offset(TensorRole::Weight { layer }).expect("every layer has a weight"),
                 bias: offset(TensorRole::Bias { layer }).expect("every layer has a bias"),
                 ln: offset(TensorRole::LnWeight { layer }).zip(offset(TensorRole::LnBias { layer })),
+                plain_ln: arch.layer_norm == LayerNorm::Plain && layer < arch.hidden_layers,
             }
         })
         .collect::<Vec<_>>();
     let out_dim = layers.last().expect("a head").fan_out;
-    NetIndex { layers, log_std: offset(TensorRole::LogStd), out_dim, len: tensors.iter().map(|t| t.len()).sum() }
+    NetIndex {
+        layers,
+        log_std: offset(TensorRole::LogStd),
+        activation: arch.activation,
+        out_dim,
+        len: tensors.iter().map(|t| t.len()).sum(),
+    }
 }
 
 /// What one forward pass leaves for the backward pass.
@@ -63,11 +75,13 @@ pub fn net_index(arch: &Arch, net: Net) -> NetIndex {
 pub struct Pass {
     /// Input of every linear layer: `x[0]` is the observation, `x[l]` the output `h` of hidden layer `l − 1`.
     pub x: Vec<Vec<f64>>,
-    /// LayerNorm's normalised values `n` per hidden layer (`+ln` only).
+    /// LayerNorm's normalised values `n` per hidden layer (LayerNorm networks only).
     pub n: Vec<Vec<f64>>,
-    /// LayerNorm's `r = 1/√(σ² + ε)` per hidden layer (`+ln` only).
+    /// LayerNorm's `r = 1/√(σ² + ε)` per hidden layer (LayerNorm networks only).
     pub r: Vec<f64>,
-    /// Output `h = tanh(·)` of every hidden layer.
+    /// The activation's input `y` in every hidden layer.
+    pub y: Vec<Vec<f64>>,
+    /// Output `h = f(y)` of every hidden layer.
     pub h: Vec<Vec<f64>>,
     /// The head's output: the action mean μ(s) or the value V(s).
     pub out: Vec<f64>,
@@ -98,10 +112,39 @@ pub fn layer_norm_affine(a: &[f64], mean: f64, r: f64, gain: &[f64], shift: &[f6
     (n, y)
 }
 
-/// (S1) The forward pass: `Linear → [LayerNorm (L1), (L2)] → tanh` per hidden layer, then the
+/// (S1), (S11) The activation: `tanh(y)`, or leaky ReLU `y` for `y > 0` and `0.01·y` otherwise.
+pub fn activate(f: Activation, y: f64) -> f64 {
+    match f {
+        Activation::Tanh => y.tanh(),
+        Activation::LeakyRelu => {
+            if y > 0.0 {
+                y
+            } else {
+                LEAKY_RELU_SLOPE as f64 * y
+            }
+        }
+    }
+}
+
+/// (S1), (S11) The activation's derivative at its input `y`: `1 − tanh²(y)`, or leaky ReLU's 1 for
+/// `y > 0` and 0.01 otherwise (PyTorch's choice at 0).
+pub fn activation_derivative(f: Activation, y: f64) -> f64 {
+    match f {
+        Activation::Tanh => 1.0 - y.tanh() * y.tanh(),
+        Activation::LeakyRelu => {
+            if y > 0.0 {
+                1.0
+            } else {
+                LEAKY_RELU_SLOPE as f64
+            }
+        }
+    }
+}
+
+/// (S1) The forward pass: `Linear → [LayerNorm (L1), (L2) or (S12)] → f` per hidden layer, then the
 /// linear head.
 pub fn forward(net: &NetIndex, p: &[f64], obs: &[f64]) -> Pass {
-    let mut pass = Pass { x: Vec::new(), n: Vec::new(), r: Vec::new(), h: Vec::new(), out: Vec::new() };
+    let mut pass = Pass { x: Vec::new(), n: Vec::new(), r: Vec::new(), y: Vec::new(), h: Vec::new(), out: Vec::new() };
     let mut x = obs.to_vec();
     let last = net.layers.len() - 1;
     for (l, layer) in net.layers.iter().enumerate() {
@@ -120,9 +163,18 @@ pub fn forward(net: &NetIndex, p: &[f64], obs: &[f64]) -> Pass {
                 pass.r.push(r);
                 y
             }
+            None if layer.plain_ln => {
+                // (S12): (L1) and the `n` of (L2), no gain or shift.
+                let (mean, r) = layer_norm_moments(&a);
+                let n: Vec<f64> = a.iter().map(|v| (v - mean) * r).collect();
+                pass.n.push(n.clone());
+                pass.r.push(r);
+                n
+            }
             None => a,
         };
-        let h: Vec<f64> = y.iter().map(|v| v.tanh()).collect();
+        let h: Vec<f64> = y.iter().map(|&v| activate(net.activation, v)).collect();
+        pass.y.push(y);
         pass.h.push(h.clone());
         x = h;
     }
@@ -159,13 +211,13 @@ pub fn backward(net: &NetIndex, p: &[f64], pass: &Pass, g_out: &[f64]) -> Vec<f6
         if l == 0 {
             break;
         }
-        // Back to the output h of hidden layer l − 1: Wᵀ·ga, then through tanh: ·(1 − h²).
+        // Back to the output h of hidden layer l − 1: Wᵀ·ga, then through the activation: ·f′(y).
         let below = &net.layers[l - 1];
-        let h = &pass.h[l - 1];
+        let y = &pass.y[l - 1];
         let gy: Vec<f64> = (0..layer.fan_in)
             .map(|j| {
                 let gh: f64 = (0..layer.fan_out).map(|i| p[layer.weight + i * layer.fan_in + j] * ga[i]).sum();
-                gh * (1.0 - h[j] * h[j])
+                gh * activation_derivative(net.activation, y[j])
             })
             .collect();
         ga = match below.ln {
@@ -175,6 +227,10 @@ pub fn backward(net: &NetIndex, p: &[f64], pass: &Pass, g_out: &[f64]) -> Vec<f6
                 grad[gain..gain + below.fan_out].copy_from_slice(&g_gain);
                 grad[shift..shift + below.fan_out].copy_from_slice(&g_shift);
                 layer_norm_input_grad(&gy, n, &p[gain..gain + below.fan_out], pass.r[l - 1])
+            }
+            // (S12): (L4) with γ = 1.
+            None if below.plain_ln => {
+                layer_norm_input_grad(&gy, &pass.n[l - 1], &vec![1.0; below.fan_out], pass.r[l - 1])
             }
             None => gy,
         };

@@ -1,11 +1,11 @@
 //! The fast learner against the reference (docs/algorithms/reference.md): every method, with and
-//! without LayerNorm, CBP under both utilities, observation normalisation and reward scaling, on every
+//! without LayerNorm (with or without gain and shift), tanh or leaky ReLU, CBP under both utilities, observation normalisation and reward scaling, on every
 //! ISA this CPU runs and in every call order of the stream, over a few hundred synthetic transitions
 //! with terminations and truncations.
 
 use common::config::{CbpUtility, LearnerConfig, Method};
 use common::nn::kernels::supported_isas;
-use common::nn::{Arch, Isa, Net};
+use common::nn::{Activation, Arch, Isa, LayerNorm, Net};
 use common::rng::{Role, StreamRng, rng_for, standard_normal};
 use rand::RngExt;
 
@@ -56,14 +56,28 @@ const ORDERS: [Order; 6] =
 #[derive(Clone, Copy, Debug)]
 struct Case {
     method: Method,
-    layer_norm: bool,
+    layer_norm: LayerNorm,
+    activation: Activation,
     utility: CbpUtility,
     normalise: bool,
 }
 
 impl Case {
     fn new(method: Method, layer_norm: bool) -> Self {
-        Self { method, layer_norm, utility: CbpUtility::OutgoingWeights, normalise: false }
+        let layer_norm = if layer_norm { LayerNorm::Affine } else { LayerNorm::None };
+        Self {
+            method,
+            layer_norm,
+            activation: Activation::Tanh,
+            utility: CbpUtility::OutgoingWeights,
+            normalise: false,
+        }
+    }
+
+    /// The streaming-drl network shape (docs/algorithms/stream-ac.md (S11), (S12)): leaky ReLU after
+    /// a LayerNorm without gain and shift.
+    fn streaming_drl(method: Method) -> Self {
+        Self { layer_norm: LayerNorm::Plain, activation: Activation::LeakyRelu, ..Self::new(method, false) }
     }
 }
 
@@ -85,7 +99,9 @@ fn config(case: Case) -> (LearnerConfig, Arch) {
     cfg.cbp.utility = case.utility;
     cfg.normalize_obs = case.normalise;
     cfg.scale_reward = case.normalise;
-    let arch = Arch { obs_dim: 7, act_dim: 3, hidden: 21, hidden_layers: 3, layer_norm: case.layer_norm };
+    cfg.activation = case.activation;
+    cfg.layer_norm = Some(case.layer_norm);
+    let arch = Arch { activation: case.activation, ..Arch::mlp(7, 3, 21, 3, case.layer_norm) };
     (cfg, arch)
 }
 
@@ -444,6 +460,25 @@ fn normalised_observations_and_scaled_rewards_match_the_reference() {
     for method in [Method::ObGd, Method::AdaptiveObGd, Method::AdaptiveObGdCbp, Method::AdaptiveObGdLn, Method::Adam] {
         check(Case { normalise: true, ..Case::new(method, method.layer_norm()) });
     }
+}
+
+#[test]
+fn leaky_relu_plain_layer_norm_matches_the_reference() {
+    for method in [Method::ObGd, Method::AdaptiveObGd, Method::Adam] {
+        check(Case::streaming_drl(method));
+    }
+}
+
+#[test]
+fn leaky_relu_alone_and_plain_layer_norm_alone_match_the_reference() {
+    check(Case { activation: Activation::LeakyRelu, ..Case::new(Method::AdaptiveObGdLn, true) });
+    check(Case { activation: Activation::LeakyRelu, ..Case::new(Method::ObGd, false) });
+    check(Case { layer_norm: LayerNorm::Plain, ..Case::new(Method::AdaptiveObGd, false) });
+}
+
+#[test]
+fn streaming_drl_networks_with_normalisation_match_the_reference() {
+    check(Case { normalise: true, ..Case::streaming_drl(Method::ObGd) });
 }
 
 #[test]

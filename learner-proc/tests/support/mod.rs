@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use common::config::{LearnerConfig, Method};
-use common::nn::{Arch, Net, TensorRole, TensorSpec};
+use common::nn::{Arch, LayerNorm, Net, TensorRole, TensorSpec};
 use common::rng::{Role, StreamRng, rng_for};
 use learner_proc::Transition;
 use rand::RngExt;
@@ -16,7 +16,7 @@ pub fn small(method: Method, obs: usize, act: usize, hidden: usize, layers: usiz
     cfg.sparsity = 0.5;
     cfg.hidden = hidden;
     cfg.hidden_layers = layers;
-    let arch = Arch { obs_dim: obs, act_dim: act, hidden, hidden_layers: layers, layer_norm: ln };
+    let arch = Arch::mlp(obs, act, hidden, layers, if ln { LayerNorm::Affine } else { LayerNorm::None });
     (cfg, arch)
 }
 
