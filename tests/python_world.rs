@@ -103,6 +103,58 @@ fn wire_structs_match_across_languages() {
     assert_eq!(got, want, "python's PROTOCOL_VERSION MAX_OBS MAX_ACT against Rust's");
 }
 
+/// `python -m streamrl_world ENV --time-feature` appends the streaming-drl time feature
+/// (docs/algorithms/stream-ac.md, "Time feature"): one more entry, −0.5 on the reset and the first
+/// step, then +1/T per step up to 0.5 − 1/T at the truncation of a full episode (Pendulum-v1, T = 200),
+/// −0.5 again after the next reset; `--max-episode-steps` sets T; the other entries are the env's.
+#[test]
+fn the_time_feature_counts_the_episode_as_the_reference_does() {
+    let Some(py) = python() else { return };
+    let script = r#"
+import json, numpy as np, gymnasium as gym
+from streamrl_world.__main__ import parser, make_env
+out = {}
+for extra in ([], ["--max-episode-steps", "50"]):
+    env = make_env(parser().parse_args(["Pendulum-v1", "--time-feature"] + extra))
+    plain = gym.make("Pendulum-v1", **({"max_episode_steps": 50} if extra else {}))
+    obs, _ = env.reset(seed=3)
+    ref, _ = plain.reset(seed=3)
+    same = bool(np.array_equal(obs[:-1], ref.astype(np.float32)))
+    times = [float(obs[-1])]
+    truncated = False
+    while not truncated:
+        a = np.full(1, 0.3, dtype=np.float32)
+        obs, _, _, truncated, _ = env.step(a)
+        ref, _, _, _, _ = plain.step(a)
+        same = same and bool(np.array_equal(obs[:-1], ref.astype(np.float32)))
+        times.append(float(obs[-1]))
+    obs, _ = env.reset()
+    out[len(extra)] = {"shape": list(env.observation_space.shape), "times": times, "after": float(obs[-1]), "same": same}
+print(json.dumps(out))
+"#;
+    let out = Command::new(&py)
+        .args(["-c", script])
+        .env("PYTHONPATH", root().join("python"))
+        .stdin(Stdio::null())
+        .output()
+        .expect("python");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for (key, limit) in [("0", 200usize), ("2", 50)] {
+        let r = &v[key];
+        assert_eq!(r["shape"], serde_json::json!([4]), "{key}: Pendulum's 3 entries and the time: {r}");
+        assert_eq!(r["same"], true, "{key}: the env's own entries changed: {r}");
+        let times: Vec<f64> = r["times"].as_array().unwrap().iter().map(|t| t.as_f64().unwrap()).collect();
+        assert_eq!(times.len(), limit + 1, "{key}: reset plus {limit} steps");
+        assert_eq!((times[0], times[1]), (-0.5, -0.5), "{key}: the reset and the first step");
+        for (k, t) in times.iter().enumerate().skip(1) {
+            let want = -0.5 + (k - 1) as f64 / limit as f64;
+            assert!((t - want).abs() < 1e-6, "{key}: step {k}: {t}, expected {want}");
+        }
+        assert_eq!(r["after"], -0.5, "{key}: a reset starts the count again");
+    }
+}
+
 /// A gymnasium env through the real processes learns its task: from 0.15 success (return -9.5) to
 /// 1.0 (return -0.014) in 10,000 steps. Measured with the training world's reward negated (what a
 /// sign-flipped update does): success 0.05, return -22.1; the thresholds sit between.
