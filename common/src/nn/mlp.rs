@@ -13,7 +13,7 @@ use faer::{Accum, ColMut, ColRef, MatMut, MatRef, Par};
 
 use super::arch::{Activation, Arch, LN_EPS, LayerNorm, Net, TensorRole};
 use super::kernels::{
-    NoApply, RowApply, activation_backward, activation_inplace, layer_norm_backward, layer_norm_forward,
+    RowApply, activation_backward, activation_inplace, layer_norm_backward, layer_norm_forward,
     layer_norm_plain_backward, layer_norm_plain_forward, matvec, matvec_apply,
 };
 use super::simd::Isa;
@@ -259,11 +259,6 @@ pub fn forward_k<const K: usize, I, A>(
             }
         }
     }
-}
-
-/// [`forward_k`] for one sample without any row update.
-pub fn forward_mut(isa: Isa, layout: &Layout, params: &mut [f32], input: &[f32], acts: &mut Activations) {
-    forward_k(isa, layout, params, [input], [acts], core::iter::repeat_with(|| NoApply));
 }
 
 /// Reference backward pass (faer, unfused): `grad` (same layout as the parameters) receives
