@@ -280,68 +280,63 @@ pub fn activation_backward(f: Activation, gh: &[f32], h: &[f32], gy: &mut [f32])
     }
 }
 
-/// LayerNorm without gain and shift in place (`F.layer_norm(x, x.size())`, docs/algorithms/stream-ac.md
-/// (S12)): `n = (a − mean)/sqrt(var + eps)` replaces `a` and goes to `normed` too, computed as
-/// [`layer_norm_forward`] computes `n`. Returns `1/sqrt(var + eps)`.
-pub fn layer_norm_plain_forward(a: &mut [f32], normed: &mut [f32], eps: f32) -> f32 {
+/// LayerNorm's normalisation (docs/algorithms/layernorm.md (L1)): `n = (a − mean)/sqrt(var + eps)`
+/// into `normed`, biased variance, moments accumulated in f64. Returns `1/sqrt(var + eps)`.
+fn normalize(a: &[f32], normed: &mut [f32], eps: f32) -> f32 {
     let h = a.len() as f64;
     let mean = a.iter().map(|&v| v as f64).sum::<f64>() / h;
     let var = a.iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>() / h;
     let rstd = 1.0 / (var + eps as f64).sqrt();
-    for i in 0..a.len() {
-        let n = ((a[i] as f64 - mean) * rstd) as f32;
-        normed[i] = n;
-        a[i] = n;
+    for (n, &v) in normed.iter_mut().zip(a.iter()) {
+        *n = ((v as f64 - mean) * rstd) as f32;
     }
     rstd as f32
 }
 
-/// Backward of [`layer_norm_plain_forward`] (docs/algorithms/stream-ac.md (S12)): (L4) with `γ = 1`,
-/// `ga = rstd·(gy − mean(gy) − n·mean(gy·n))`.
-pub fn layer_norm_plain_backward(gy: &[f32], normed: &[f32], rstd: f32, ga: &mut [f32]) {
-    let h = gy.len() as f64;
+/// Back through [`normalize`] given the gradient `gn(i)` at its output `n` (docs/algorithms/layernorm.md
+/// (L4)): `ga = rstd·(gn − mean(gn) − n·mean(gn·n))`.
+fn normalize_backward(gn: impl Fn(usize) -> f32, normed: &[f32], rstd: f32, ga: &mut [f32]) {
+    let h = normed.len() as f64;
     let (mut s1, mut s2) = (0.0f64, 0.0f64);
-    for i in 0..gy.len() {
-        s1 += gy[i] as f64;
-        s2 += gy[i] as f64 * normed[i] as f64;
+    for (i, &n) in normed.iter().enumerate() {
+        let g = gn(i) as f64;
+        s1 += g;
+        s2 += g * n as f64;
     }
     let (m1, m2) = ((s1 / h) as f32, (s2 / h) as f32);
-    for i in 0..gy.len() {
-        ga[i] = rstd * (gy[i] - m1 - normed[i] * m2);
+    for (i, (g, &n)) in ga.iter_mut().zip(normed.iter()).enumerate() {
+        *g = rstd * (gn(i) - m1 - n * m2);
     }
+}
+
+/// LayerNorm without gain and shift in place (`F.layer_norm(x, x.size())`, docs/algorithms/stream-ac.md
+/// (S12)): `n` replaces `a` and goes to `normed` too. Returns `1/sqrt(var + eps)`.
+pub fn layer_norm_plain_forward(a: &mut [f32], normed: &mut [f32], eps: f32) -> f32 {
+    let rstd = normalize(a, normed, eps);
+    a.copy_from_slice(normed);
+    rstd
+}
+
+/// Backward of [`layer_norm_plain_forward`] (docs/algorithms/stream-ac.md (S12)): (L4) with `γ = 1`.
+pub fn layer_norm_plain_backward(gy: &[f32], normed: &[f32], rstd: f32, ga: &mut [f32]) {
+    normalize_backward(|i| gy[i], normed, rstd, ga);
 }
 
 /// LayerNorm forward in place (PyTorch `nn.LayerNorm(H)`: biased variance, eps inside the sqrt,
 /// affine; docs/algorithms/layernorm.md (L1), (L2)): `n = (a − mean)/sqrt(var + eps)` goes to `normed`,
-/// `y = n·γ + β` replaces `a`.
-/// Returns `1/sqrt(var + eps)`. Moments are accumulated in f64.
+/// `y = n·γ + β` replaces `a`. Returns `1/sqrt(var + eps)`.
 pub fn layer_norm_forward(a: &mut [f32], gamma: &[f32], beta: &[f32], normed: &mut [f32], eps: f32) -> f32 {
-    let h = a.len() as f64;
-    let mean = a.iter().map(|&v| v as f64).sum::<f64>() / h;
-    let var = a.iter().map(|&v| (v as f64 - mean) * (v as f64 - mean)).sum::<f64>() / h;
-    let rstd = 1.0 / (var + eps as f64).sqrt();
+    let rstd = normalize(a, normed, eps);
     for i in 0..a.len() {
-        let n = ((a[i] as f64 - mean) * rstd) as f32;
-        normed[i] = n;
-        a[i] = n * gamma[i] + beta[i];
+        a[i] = normed[i] * gamma[i] + beta[i];
     }
-    rstd as f32
+    rstd
 }
 
 /// LayerNorm backward to its input (docs/algorithms/layernorm.md (L3), (L4)): with `gn = gy·γ`,
 /// `ga = rstd·(gn − mean(gn) − n·mean(gn·n))`. (The affine gradients are `gy·n` and `gy`.)
 pub fn layer_norm_backward(gy: &[f32], normed: &[f32], gamma: &[f32], rstd: f32, ga: &mut [f32]) {
-    let h = gy.len() as f64;
-    let (mut s1, mut s2) = (0.0f64, 0.0f64);
-    for i in 0..gy.len() {
-        let gn = (gy[i] * gamma[i]) as f64;
-        s1 += gn;
-        s2 += gn * normed[i] as f64;
-    }
-    let (m1, m2) = ((s1 / h) as f32, (s2 / h) as f32);
-    for i in 0..gy.len() {
-        ga[i] = rstd * (gy[i] * gamma[i] - m1 - normed[i] * m2);
-    }
+    normalize_backward(|i| gy[i] * gamma[i], normed, rstd, ga);
 }
 
 /// `gy = gh·(1 − h²)`: back through tanh given its output `h`.
