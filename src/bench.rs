@@ -257,7 +257,7 @@ fn bridge_mode(python: &Path, mode: WaitMode, round_trips: u64, spin_us: u32) ->
             return Err(e).context(format!("{} -m streamrl_world.null (pip install ./python)", python.display()));
         }
     };
-    let mut rng = common::rng::rng_for(0, common::rng::Role::Sim, 0);
+    let mut rng = nn::rng::rng_for(0, nn::rng::Role::Sim, 0);
     link.reset(&mut rng);
     let action = [0.25f32; 12];
     let warmup = 2_000u64;

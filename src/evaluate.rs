@@ -13,10 +13,10 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use common::config::{RunConfig, ScenarioConfig};
-use common::nn::{init_actor, load_checkpoint};
 use common::records::EvalCsv;
-use common::rng::{Role, rng_for};
 use eval_proc::Evaluator;
+use nn::rng::{Role, rng_for};
+use nn::{init_actor, load_checkpoint};
 
 use crate::metrics::scenario_start;
 use crate::run_dir::{RunDir, RunMode, RunStatus, RunSummary, last_success_rate};

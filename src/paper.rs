@@ -191,7 +191,7 @@ pub struct Measured {
 /// The 95 % percentile-bootstrap interval of `mean(a) − mean(b)`, resampling each group's seeds
 /// with replacement; seeded, so the page is the same on every run.
 pub fn bootstrap_interval(a: &[f64], b: &[f64], seed: u64) -> (f64, f64) {
-    let mut rng = common::rng::rng_from_seed(seed);
+    let mut rng = nn::rng::rng_from_seed(seed);
     let mut mean_of_resample =
         |xs: &[f64]| (0..xs.len()).map(|_| xs[rng.random_range(0..xs.len())]).sum::<f64>() / xs.len() as f64;
     let mut diffs: Vec<f64> = (0..RESAMPLES).map(|_| mean_of_resample(a) - mean_of_resample(b)).collect();

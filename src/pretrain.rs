@@ -23,14 +23,12 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use common::config::{EvalConfig, PretrainConfig, ScenarioConfig};
 use common::ipc;
-use common::nn::simd::Isa;
-use common::nn::{
-    Arch, init_actor, init_critic, load_tensors, log_prob, sample_gaussian, save_checkpoint, save_tensors,
-};
-use common::rng::{Role, StreamRng, rng_for};
 use eval_proc::Evaluator;
 use indicatif::{ProgressBar, ProgressStyle};
 use learner_proc::ppo::{Ppo, PpoState, Rollout, UpdateStats};
+use nn::rng::{Role, StreamRng, rng_for};
+use nn::simd::Isa;
+use nn::{Arch, init_actor, init_critic, load_tensors, log_prob, sample_gaussian, save_checkpoint, save_tensors};
 use rayon::prelude::*;
 use sim_proc::Env;
 
@@ -154,7 +152,7 @@ fn load_state(cfg: &PretrainConfig, path: &Path) -> anyhow::Result<(PpoState, Re
 /// FLOPs of one forward + backward pass of a network over `rows` samples (3 matrix products per layer).
 fn pass_flops(arch: &Arch, rows: usize) -> f64 {
     let mut f = 0.0;
-    for net in [common::nn::Net::Actor, common::nn::Net::Critic] {
+    for net in [nn::Net::Actor, nn::Net::Critic] {
         for l in 0..=arch.hidden_layers {
             let (i, o) = arch.linear_dims(net, l);
             f += 3.0 * 2.0 * (rows * i * o) as f64;

@@ -32,7 +32,7 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
     }
     let (obs, act) = cfg.task.dims();
     let arch = cfg.arch(obs, act);
-    let ck = common::nn::load_checkpoint(path, &arch).map_err(|e| {
+    let ck = nn::load_checkpoint(path, &arch).map_err(|e| {
         anyhow::anyhow!(
             "learner.pretrained: {e}\n  this config's networks: {obs} observations ({}) → {} × {} hidden units \
              (learner.hidden_layers × learner.hidden){}{} → {act} actions",
@@ -40,11 +40,11 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
             arch.hidden_layers,
             arch.hidden,
             match arch.layer_norm {
-                common::nn::LayerNorm::None => "",
-                common::nn::LayerNorm::Affine => " with LayerNorm (learner.method, learner.layer_norm)",
-                common::nn::LayerNorm::Plain => " with LayerNorm without gain and shift (learner.layer_norm)",
+                nn::LayerNorm::None => "",
+                nn::LayerNorm::Affine => " with LayerNorm (learner.method, learner.layer_norm)",
+                nn::LayerNorm::Plain => " with LayerNorm without gain and shift (learner.layer_norm)",
             },
-            if arch.activation == common::nn::Activation::Tanh { "" } else { ", leaky ReLU (learner.activation)" },
+            if arch.activation == nn::Activation::Tanh { "" } else { ", leaky ReLU (learner.activation)" },
         )
     })?;
     let world = sim_proc::tasks::world_version(cfg.task.name);
@@ -279,7 +279,7 @@ pub struct Provenance {
     /// The task's world dynamics (`sim_proc::tasks::world_version`).
     pub world: String,
     /// The learner's and evaluator's kernel ISA (`learner.isa`).
-    pub isa: common::nn::simd::Isa,
+    pub isa: nn::simd::Isa,
     /// CPU model, family and model numbers of the host.
     pub cpu: String,
     /// Git commit of the sources, `-dirty` if they had uncommitted changes.
@@ -296,7 +296,7 @@ impl Provenance {
         Self {
             world: sim_proc::tasks::world_version(cfg.task.name),
             isa: cfg.learner.isa,
-            cpu: common::nn::simd::cpu_model(),
+            cpu: nn::simd::cpu_model(),
             git_commit: crate::process::GIT_COMMIT.to_string(),
             build_id: crate::process::BUILD_ID.to_string(),
             toolchain: crate::process::TOOLCHAIN.to_string(),

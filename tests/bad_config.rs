@@ -7,8 +7,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-use common::nn::{Arch, init_actor, init_critic, save_checkpoint};
-use common::rng::{Role, rng_for};
+use nn::rng::{Role, rng_for};
+use nn::{Arch, init_actor, init_critic, save_checkpoint};
 
 fn config(dir: &Path, pretrained: &Path) -> std::path::PathBuf {
     let path = dir.join("run.toml");

@@ -135,7 +135,7 @@ fn a_disk_that_fills_up_loses_nothing_whole_and_names_the_first_failure() {
             assert!(text.ends_with('\n'), "{} ends in a partial row", f.display());
         }
         if name.ends_with(".safetensors") {
-            common::nn::load_tensors(f).unwrap_or_else(|e| panic!("{} is damaged: {e}", f.display()));
+            nn::load_tensors(f).unwrap_or_else(|e| panic!("{} is damaged: {e}", f.display()));
         }
         if name == "run.json" {
             let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();

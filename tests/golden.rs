@@ -53,7 +53,7 @@ fn golden(name: &str) {
     let got = run(name, &dir.join("plain"), &[]);
     let expected_path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden").join(format!("{name}.expected"));
     if std::env::var_os("STREAMRL_BLESS").is_some() {
-        let cpu = common::nn::simd::cpu_model();
+        let cpu = nn::simd::cpu_model();
         std::fs::write(&expected_path, format!("# tests/golden/{name}.toml, recorded on {cpu}\n{got}")).unwrap();
         eprintln!("recorded {}", expected_path.display());
     }
@@ -64,7 +64,7 @@ fn golden(name: &str) {
         got,
         expected,
         "{name}: this host ({}) does not give the golden values of {}",
-        common::nn::simd::cpu_model(),
+        nn::simd::cpu_model(),
         expected_path.display()
     );
     // glibc picks its exp/log/sin/pow/... by CPU features at load time; masking AVX2 and FMA sends it

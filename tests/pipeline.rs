@@ -148,9 +148,7 @@ fn separate_process_executables_of_this_build_run_and_others_are_refused() {
 
 #[test]
 fn a_kernel_isa_this_cpu_lacks_is_refused_before_start() {
-    let Some(missing) =
-        [common::nn::simd::Isa::Avx512, common::nn::simd::Isa::Avx2].into_iter().find(|isa| !isa.is_supported())
-    else {
+    let Some(missing) = [nn::simd::Isa::Avx512, nn::simd::Isa::Avx2].into_iter().find(|isa| !isa.is_supported()) else {
         eprintln!("this CPU runs every ISA; nothing to refuse");
         return;
     };
@@ -398,7 +396,7 @@ fn a_peer_with_another_architecture_is_refused() {
     let ids: Vec<String> = [256usize, 128]
         .iter()
         .map(|h| {
-            let a = common::nn::Arch::mlp(35, 12, *h, 3, common::nn::LayerNorm::None);
+            let a = nn::Arch::mlp(35, 12, *h, 3, nn::LayerNorm::None);
             format!("{:#018x}", a.id())
         })
         .collect();

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use common::nn::{Arch, load_checkpoint};
+use nn::{Arch, load_checkpoint};
 
 fn streamrl() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_streamrl"))
@@ -58,7 +58,7 @@ fn interrupted_then_resumed_pretraining_matches_an_uninterrupted_run() {
     let dir = std::env::temp_dir().join(format!("streamrl-pretrain-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let arch = Arch::mlp(35, 12, 32, 2, common::nn::LayerNorm::None);
+    let arch = Arch::mlp(35, 12, 32, 2, nn::LayerNorm::None);
 
     let whole = tiny(&dir, "whole");
     let r = pretrain(&whole, &[]);
@@ -79,7 +79,7 @@ fn interrupted_then_resumed_pretraining_matches_an_uninterrupted_run() {
     assert_eq!(a.actor, b.actor, "actor differs after interrupt + resume");
     assert_eq!(a.critic, b.critic, "critic differs after interrupt + resume");
     // The weights moved away from the initialisation (the updates did something).
-    let init = common::nn::init_actor(&arch, 0.5, -0.5, &mut common::rng::rng_for(4, common::rng::Role::Init, 0));
+    let init = nn::init_actor(&arch, 0.5, -0.5, &mut nn::rng::rng_for(4, nn::rng::Role::Init, 0));
     assert_ne!(a.actor, init, "pretraining left the actor at its initialisation");
     assert_eq!(a.metadata.get("streamrl.step").map(String::as_str), Some("640"));
     let sidecar: serde_json::Value =

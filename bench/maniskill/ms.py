@@ -98,6 +98,10 @@ class Reach:
     def goal(self):
         return self.u.goal.pose.p[0, :2].cpu().numpy().tolist()
 
+    def base_distance(self):
+        """xy distance from the base to the goal."""
+        return float(np.linalg.norm(np.array(self.goal()) - self.robot.pose.p[0, :2].cpu().numpy()))
+
     def set_goal(self, xy):
         from mani_skill.utils.structs.pose import Pose
         self.u.goal.set_pose(Pose.create_from_pq(torch.tensor([[xy[0], xy[1], 0.0]], dtype=torch.float32)))
@@ -196,11 +200,21 @@ def load_actor(path, layer_norm):
     return actor.eval()
 
 
-def evaluate(reach, actor, episodes, seed0=0, mean=False, record=False):
+def evaluate(reach, actor, episodes, seed0=0, mean=False, record=False, goals=None):
+    """`goals` (a list of [x, y]): one episode per goal (`episodes` is then ignored), reset with seed
+    seed0 + i and the goal moved to goals[i] before the first observation; each row then also has the
+    minimum base-to-goal xy distance over the episode (start state included) and the base's final xy."""
     gen = torch.Generator().manual_seed(seed0)
+    if goals is not None:
+        episodes = len(goals)
     rows = []
     for i in range(episodes):
         obs = reach.reset(seed0 + i)
+        if goals is not None:
+            reach.set_goal(goals[i])
+            obs = reach.obs()  # the reset observation still holds the drawn goal
+            assert np.allclose(obs[31:33], goals[i], atol=1e-5), (obs[31:33], goals[i])
+            min_d = reach.base_distance()
         goal = reach.goal()
         init = reach.state()
         actions, traj = [], [reach.record()] if record else []
@@ -213,11 +227,16 @@ def evaluate(reach, actor, episodes, seed0=0, mean=False, record=False):
             actions.append(a)
             if record:
                 traj.append(reach.record(r, succ, fail))
+            if goals is not None:
+                min_d = min(min_d, reach.base_distance())
             if term or trunc:
                 break
         d = float(np.linalg.norm(obs[33:35]))
         row = {"seed": seed0 + i, "goal": goal, "init": init, "success": succ, "fail": fail,
                "steps": len(actions), "final_distance": d, "actions": actions}
+        if goals is not None:
+            row["min_distance"] = min_d
+            row["final_base_xy"] = reach.robot.pose.p[0, :2].tolist()
         if record:
             row["trajectory"] = traj
         rows.append(row)
@@ -335,6 +354,9 @@ def main():
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed0", type=int, default=0)
     e.add_argument("--record", action="store_true")
+    e.add_argument("--goals", default=None,
+                   help="quadruped: JSON file with a list of [x, y]; one episode per goal (placed after "
+                        "the seeded reset), --episodes ignored; rows add min_distance and final_base_xy")
     e.add_argument("--out", required=True)
     s = sub.add_parser("arm-step")
     s.add_argument("--task", choices=["push-cube"], default="push-cube")
@@ -364,9 +386,13 @@ def main():
             result = replay(Reach(sim_config), json.load(f))
     else:
         actor = load_actor(args.checkpoint, args.layer_norm)
-        result = evaluate(Reach(sim_config), actor, args.episodes, args.seed0, args.mean, args.record)
+        goals = None
+        if args.goals:
+            with open(args.goals) as f:
+                goals = [[float(x), float(y)] for x, y in json.load(f)]
+        result = evaluate(Reach(sim_config), actor, args.episodes, args.seed0, args.mean, args.record, goals)
         print(f"success {result['success_rate']:.3f} fall {result['fall_rate']:.3f} "
-              f"final distance {result['mean_final_distance']:.3f} m ({args.episodes} episodes)")
+              f"final distance {result['mean_final_distance']:.3f} m ({len(result['episodes'])} episodes)")
     with open(args.out, "w") as f:
         json.dump(result, f)
 

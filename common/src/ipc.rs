@@ -111,7 +111,7 @@ impl Namespace {
             h ^= *b as u64;
             h = h.wrapping_mul(0x0100_0000_01b3);
         }
-        Self { id: format!("srl{:012x}", crate::rng::mix64(h) >> 16) }
+        Self { id: format!("srl{:012x}", nn::rng::mix64(h) >> 16) }
     }
 
     /// A namespace with an explicit id (tests, benchmarks).

@@ -169,6 +169,8 @@ pub fn register(ns: &Namespace, slot: usize) {
     match Liveness::open(ns) {
         Ok(l) => {
             let _ = MINE.set((l, slot));
+            // The long batch updates of `nn` count progress too.
+            nn::progress::set_hook(beat);
         }
         Err(e) => tracing::debug!("no liveness region for {} ({e}); not reporting progress", ns.id),
     }

@@ -18,25 +18,8 @@ pub struct RecordError {
     pub source: std::io::Error,
 }
 
-/// Write `bytes` to `path` so that the file is either complete or absent: into a temporary file beside
-/// it, synced, then renamed over it (and the directory synced); a failure (a full disk) removes the
-/// temporary file and leaves any older `path` as it was.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    let written = File::create(&tmp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
-    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        File::open(dir)?.sync_all()?;
-    }
-    Ok(())
-}
+/// Write `bytes` to `path` so that the file is either complete or absent (see [`nn::checkpoint::write_atomic`]).
+pub use nn::checkpoint::write_atomic;
 
 fn open(path: &Path, header: &str) -> Result<File, RecordError> {
     let err = |source| RecordError { path: path.to_path_buf(), source };

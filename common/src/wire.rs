@@ -293,7 +293,7 @@ impl Action {
 }
 
 /// learner-proc → eval-proc: header of a weight snapshot; the payload is the actor's flat `[f32]`
-/// (layout [`crate::nn::Arch::actor_tensors`]).
+/// (layout [`nn::Arch::actor_tensors`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("streamrl::SnapshotHeader")]
@@ -306,7 +306,7 @@ pub struct SnapshotHeader {
     pub step: u64,
     /// Run seed (eval seeds its episodes from it).
     pub seed: u64,
-    /// [`crate::nn::Arch::id`] of the actor.
+    /// [`nn::Arch::id`] of the actor.
     pub arch_id: u64,
     /// Number of `f32` in the payload.
     pub param_count: u64,

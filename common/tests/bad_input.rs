@@ -6,9 +6,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use common::config::{PretrainConfig, RunConfig};
-use common::nn::{Arch, init_actor, init_critic, load_checkpoint, save_checkpoint};
-use common::rng::{Role, rng_for};
 use common::wire::{Action, EvalReport, MAX_ACT, MAX_OBS, PROTOCOL_VERSION, SnapshotHeader, Step};
+use nn::rng::{Role, rng_for};
+use nn::{Arch, init_actor, init_critic, load_checkpoint, save_checkpoint};
 use proptest::prelude::*;
 
 /// Every `.toml` under `configs/` (run configs, pretraining configs), with its text.
@@ -220,7 +220,7 @@ proptest! {
 /// mutation inside a weight, a checkpoint), never a panic.
 #[test]
 fn corrupted_checkpoints_are_errors_not_panics() {
-    let arch = Arch::mlp(5, 2, 8, 2, common::nn::LayerNorm::Affine);
+    let arch = Arch::mlp(5, 2, 8, 2, nn::LayerNorm::Affine);
     let dir = std::env::temp_dir().join(format!("streamrl-bad-ckpt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let good = dir.join("good.safetensors");

@@ -11,10 +11,10 @@
 use std::time::Instant;
 
 use common::config::{EvalActions, EvalConfig, RunConfig, ScenarioConfig, TaskConfig};
-use common::nn::simd::Isa;
-use common::nn::{Arch, PolicyEval, log_std_of, sample_gaussian};
-use common::rng::{Role, rng_for};
 use common::wire::{EvalReport, PROTOCOL_VERSION, WireError, snapshot_len};
+use nn::rng::{Role, rng_for};
+use nn::simd::Isa;
+use nn::{Arch, PolicyEval, log_std_of, sample_gaussian};
 use sim_proc::{Env, SimError};
 
 /// Evaluation failures.
@@ -34,7 +34,7 @@ pub enum EvalError {
     Ipc(#[from] common::ipc::IpcError),
     /// The run's kernel ISA is not supported by this CPU.
     #[error(transparent)]
-    Isa(#[from] common::nn::simd::IsaUnsupported),
+    Isa(#[from] nn::simd::IsaUnsupported),
     /// Non-finite weights in a snapshot.
     #[error("snapshot at step {step}: non-finite weight at index {index}")]
     NonFinite {

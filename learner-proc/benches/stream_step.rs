@@ -19,12 +19,12 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use common::config::{LearnerConfig, Method};
-use common::nn::{Arch, Isa};
-use common::rng::{Role, rng_for};
 use criterion::Criterion;
-use learner_proc::kernels::floor_rmw;
 use learner_proc::partner::Partner;
+use learner_proc::update_kernels::floor_rmw;
 use learner_proc::{StreamLearner, Transition};
+use nn::rng::{Role, rng_for};
+use nn::{Arch, Isa};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 

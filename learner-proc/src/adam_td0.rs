@@ -15,7 +15,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::kernels::AdamCoeffs;
+use crate::update_kernels::AdamCoeffs;
 
 /// One network's Adam optimizer.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -7,13 +7,13 @@
 //! `z ← 0` while `v` and the counter are kept.
 //!
 //! `v̂` is formed as `v·(1/(1−β2^t))` and `1/√·` by a refined hardware estimate on AVX machines
-//! (`common::nn::simd::Simd::rsqrt`): each within a couple of ulp of the code's `v / bc` and `e / sqrt(·)`.
+//! (`nn::simd::Simd::rsqrt`): each within a couple of ulp of the code's `v / bc` and `e / sqrt(·)`.
 
 use serde::{Deserialize, Serialize};
 
-use crate::kernels::AdaptiveCoeffs;
 use crate::network::{Pending, TraceRule};
 use crate::obgd::{ObGd, effective_step};
+use crate::update_kernels::AdaptiveCoeffs;
 
 /// AdaptiveObGD state of one network's optimizer.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

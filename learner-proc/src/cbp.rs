@@ -15,9 +15,9 @@
 //! gradient there (docs/algorithms/cbp.md, "Order").
 
 use common::config::CbpUtility;
-use common::nn::init::uniform;
-use common::nn::{Activations, Layout};
-use common::rng::StreamRng;
+use nn::init::uniform;
+use nn::rng::StreamRng;
+use nn::{Activations, Layout};
 use serde::{Deserialize, Serialize};
 
 /// CBP hyper-parameters (docs/algorithms/cbp.md).

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use common::config::LearnerConfig;
-use common::nn::Arch;
+use nn::Arch;
 
 use crate::ppo_stream::{PpoStream, PpoStreamState};
 use crate::stream_ac::StreamLearnerState;

@@ -5,7 +5,7 @@
 //! * [`obgd`], [`adaptive_obgd`], [`adam_td0`]: the optimizers' rules.
 //! * [`cbp`]: continual backpropagation.
 //! * [`normalize`]: optional observation normalisation and reward scaling.
-//! * [`network`]: one network's state, deferred step and forward cache; [`kernels`]: the fused loops.
+//! * [`network`]: one network's state, deferred step and forward cache; [`update_kernels`]: the fused trace and update loops.
 //! * [`partner`]: the second thread.
 //! * [`reference`]: a plain f64 learner, one function per equation of `docs/`, that the tests hold
 //!   [`StreamLearner`] to.
@@ -17,7 +17,6 @@
 pub mod adam_td0;
 pub mod adaptive_obgd;
 pub mod cbp;
-pub mod kernels;
 pub mod learner;
 pub mod network;
 pub mod normalize;
@@ -28,6 +27,7 @@ pub mod ppo_stream;
 pub mod reference;
 pub mod responder;
 pub mod stream_ac;
+pub mod update_kernels;
 
 pub use cbp::Replacement;
 pub use network::NetState;
@@ -85,7 +85,7 @@ pub struct UpdateInfo {
 pub enum LearnerError {
     /// Loading or saving a checkpoint failed.
     #[error(transparent)]
-    Checkpoint(#[from] common::nn::NnError),
+    Checkpoint(#[from] nn::NnError),
     /// The architecture and the config disagree.
     #[error("learner architecture: {0}")]
     Arch(String),
@@ -94,5 +94,5 @@ pub enum LearnerError {
     Thread(std::io::Error),
     /// The config's kernel ISA is not supported by this CPU.
     #[error(transparent)]
-    Isa(#[from] common::nn::simd::IsaUnsupported),
+    Isa(#[from] nn::simd::IsaUnsupported),
 }

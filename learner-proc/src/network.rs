@@ -12,14 +12,14 @@
 //! every step. `update` reuses `act`'s forward pass only when it is for the same input under the
 //! same weights, so it is exact in any call order.
 
-use common::nn::kernels::{NoApply, activation_backward, layer_norm_backward, layer_norm_plain_backward};
-use common::nn::mlp::forward_k;
-use common::nn::{Activations, Isa, Layout};
+use nn::kernels::{NoApply, activation_backward, layer_norm_backward, layer_norm_plain_backward};
+use nn::mlp::forward_k;
+use nn::{Activations, Isa, Layout};
 use serde::{Deserialize, Serialize};
 
 use crate::cbp::Cbp;
-use crate::kernels::{
-    AdamCoeffs, AdamRows, AdaptiveCoeffs, AdaptiveRows, SgdRows, apply_adam_vec, apply_adaptive, apply_obgd,
+use crate::update_kernels::{
+    AdamCoeffs, AdamRows, AdaptiveCoeffs, AdaptiveRows, ObGdRows, apply_adam_vec, apply_adaptive, apply_obgd,
     apply_rows, backprop_rows, trace_rows_adaptive, trace_rows_obgd, trace_vec_adaptive, trace_vec_obgd,
 };
 
@@ -67,7 +67,7 @@ pub struct AdamGrad {
 /// Everything a network carries between steps (serialisable for resume).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NetState {
-    /// Parameters, layout [`common::nn::Arch::actor_tensors`] / `critic_tensors` (the pending step not applied).
+    /// Parameters, layout [`nn::Arch::actor_tensors`] / `critic_tensors` (the pending step not applied).
     pub params: Vec<f32>,
     /// Eligibility trace `z` in ascent form (ObGD family; empty for Adam).
     pub trace: Vec<f32>,
@@ -258,7 +258,7 @@ impl Network {
             Pending::ObGd { c, reset } => {
                 let fan_in: Vec<usize> = layout.layers.iter().map(|l| l.fan_in).collect();
                 let rows =
-                    layout.weight_slices_mut(trace).into_iter().zip(fan_in).map(|(z, n)| SgdRows { z, n, c, reset });
+                    layout.weight_slices_mut(trace).into_iter().zip(fan_in).map(|(z, n)| ObGdRows { z, n, c, reset });
                 forward_k(*isa, layout, params, inputs, acts, rows);
             }
             Pending::Adaptive { c, inv_bias_correction, eps, reset } => {
@@ -335,7 +335,7 @@ impl Network {
             Pending::ObGd { c, reset } => {
                 for ((w, z), r) in ws.into_iter().zip(layout.weight_slices_mut(trace)).zip(rows) {
                     let n = w.len() / r;
-                    apply_rows(*isa, w, r, &mut SgdRows { z, n, c, reset });
+                    apply_rows(*isa, w, r, &mut ObGdRows { z, n, c, reset });
                 }
             }
             Pending::Adaptive { c, inv_bias_correction, eps, reset } => {

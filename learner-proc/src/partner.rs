@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use common::nn::FlushDenormals;
+use nn::FlushDenormals;
 
 const IDLE: u8 = 0;
 const POSTED: u8 = 1;

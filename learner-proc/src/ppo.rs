@@ -4,14 +4,14 @@
 //! entropy bonus, one Adam over all parameters after a global gradient-norm clip, and a target-KL early
 //! stop. Same networks and flat layout as the stream learners, so a pretrained policy streams unchanged.
 //!
-//! Minibatch passes are row-by-row products on our kernels ([`common::nn::batch`]); the per-row loss code
+//! Minibatch passes are row-by-row products on our kernels ([`nn::batch`]); the per-row loss code
 //! is plain slices.
 
 use common::config::PpoConfig;
-use common::nn::batch::{BatchActs, BatchGrads, backward_batch, forward_batch};
-use common::nn::{Arch, Isa, Layout, Net, entropy, log_prob, log_std_of};
-use common::rng::StreamRng;
 use faer::Par;
+use nn::batch::{BatchActs, BatchGrads, backward_batch, forward_batch};
+use nn::rng::StreamRng;
+use nn::{Arch, Isa, Layout, Net, entropy, log_prob, log_std_of};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 

@@ -11,8 +11,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use common::config::{LearnerConfig, Method};
-use common::nn::{Arch, log_prob, sample_gaussian, save_checkpoint};
-use common::rng::{Role, StreamRng, rng_for};
+use nn::rng::{Role, StreamRng, rng_for};
+use nn::{Arch, log_prob, sample_gaussian, save_checkpoint};
 
 use crate::ppo::{Ppo, PpoState, Rollout, UpdateStats};
 use crate::stream_ac::initial_weights;

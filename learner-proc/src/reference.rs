@@ -28,8 +28,8 @@ pub mod optim;
 pub mod policy;
 
 use common::config::{LearnerConfig, Method};
-use common::nn::{Arch, Net};
-use common::rng::{Role, StreamRng, rng_for, standard_normal};
+use nn::rng::{Role, StreamRng, rng_for, standard_normal};
+use nn::{Arch, Net};
 
 use crate::Transition;
 use cbp::{CbpLayer, CbpState, cbp_replace, update_feature_average};

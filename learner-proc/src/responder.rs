@@ -13,10 +13,10 @@
 //! update needs no new data, before the next step arrives. That changes when work is done, not what.
 
 use common::config::RunConfig;
-use common::nn::Arch;
 use common::wire::{
     Action, PROTOCOL_VERSION, Phase, SnapshotHeader, Step, WireError, action_flags, check_seq, flags, snapshot_len,
 };
+use nn::Arch;
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};

@@ -14,11 +14,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use common::config::{LearnerConfig, Method};
-use common::nn::{
+use nn::rng::{Role, StreamRng, rng_for};
+use nn::{
     Arch, FlushDenormals, Isa, Layout, Net, init_actor, init_critic, load_checkpoint, log_prob_grad, sample_gaussian,
     save_checkpoint,
 };
-use common::rng::{Role, StreamRng, rng_for};
 use serde::{Deserialize, Serialize};
 
 use crate::adam_td0::AdamTd0;

@@ -4,8 +4,8 @@
 mod support;
 
 use common::config::Method;
-use common::nn::{Layout, Net};
 use learner_proc::StreamLearner;
+use nn::{Layout, Net};
 use support::*;
 
 #[test]
@@ -66,8 +66,8 @@ fn replacement_rate_and_maturity_over_100k_steps() {
 #[test]
 fn a_replaced_unit_is_reinitialised_with_zero_bias_and_outgoing_weights() {
     use common::config::CbpUtility;
-    use common::rng::{Role, rng_for};
     use learner_proc::cbp::{Cbp, CbpParams};
+    use nn::rng::{Role, rng_for};
     let (_, arch) = small(Method::AdaptiveObGdCbp, 5, 2, 16, 2, false);
     let layout = Layout::new(&arch, Net::Critic);
     let mut params: Vec<f32> = (0..layout.len).map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.01).collect();
@@ -113,8 +113,8 @@ fn a_replaced_unit_is_reinitialised_with_zero_bias_and_outgoing_weights() {
 #[test]
 fn the_utility_decides_whether_a_saturated_unit_or_a_weak_one_goes_first() {
     use common::config::CbpUtility;
-    use common::rng::{Role, rng_for};
     use learner_proc::cbp::{Cbp, CbpParams};
+    use nn::rng::{Role, rng_for};
     let (_, arch) = small(Method::AdaptiveObGdCbp, 5, 2, 16, 2, false);
     let layout = Layout::new(&arch, Net::Critic);
     let mut params: Vec<f32> = (0..layout.len).map(|i| 0.2 + ((i * 37 % 101) as f32) * 0.001).collect();

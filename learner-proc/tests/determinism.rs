@@ -5,9 +5,9 @@
 mod support;
 
 use common::config::Method;
-use common::nn::{Isa, PolicyEval, load_checkpoint};
-use common::rng::{Role, rng_for};
 use learner_proc::StreamLearner;
+use nn::rng::{Role, rng_for};
+use nn::{Isa, PolicyEval, load_checkpoint};
 use support::*;
 
 const METHODS: [Method; 5] =
@@ -131,7 +131,7 @@ fn learner_samples_exactly_as_the_evaluator() {
 
 #[test]
 fn isas_agree_closely() {
-    let isas = common::nn::kernels::supported_isas();
+    let isas = nn::kernels::supported_isas();
     for m in METHODS {
         let (mut cfg, arch) = small(m, 7, 3, 24, 3, m.layer_norm());
         cfg.threads = 1;
@@ -179,7 +179,7 @@ fn save_then_load_as_pretrained() {
     assert_eq!(again.actor_params(), ck.actor.as_slice());
     assert_eq!(again.critic_params(), critic.as_slice());
     // A checkpoint for another architecture is refused with the tensor named.
-    let other = common::nn::Arch { obs_dim: 8, ..arch };
+    let other = nn::Arch { obs_dim: 8, ..arch };
     cfg.hidden = 24;
     let e = StreamLearner::new(&cfg, other, 1).unwrap_err().to_string();
     assert!(e.contains("actor_mean.fc1.weight") && e.contains("[24, 7]"), "{e}");

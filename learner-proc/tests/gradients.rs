@@ -1,5 +1,5 @@
 //! Finite-difference checks of ∇log π(a|s), ∇H and ∇V(s) through every layer (LayerNorm included):
-//! against an independent f64 network, for both the reference backward pass in `common::nn` and the
+//! against an independent f64 network, for both the reference backward pass in `nn` and the
 //! learner's fused backward (its eligibility trace after one step from zero *is* the gradient).
 
 mod support;
@@ -7,10 +7,10 @@ mod support;
 use std::collections::BTreeMap;
 
 use common::config::Method;
-use common::nn::mlp::{Activations, Layout, backward_reference, forward};
-use common::nn::{Isa, Net, log_prob_grad, save_checkpoint};
-use common::rng::{Role, rng_for};
 use learner_proc::{StreamLearner, Transition};
+use nn::mlp::{Activations, Layout, backward_reference, forward};
+use nn::rng::{Role, rng_for};
+use nn::{Isa, Net, log_prob_grad, save_checkpoint};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 use support::*;
@@ -57,7 +57,7 @@ fn check(ln: bool, isa: Isa) {
     l1.update(&t);
     let z_pi_ent = l1.actor_state().trace.clone();
 
-    // Reference backward pass of common::nn.
+    // Reference backward pass of nn.
     let (al, cl) = (Layout::new(&arch, Net::Actor), Layout::new(&arch, Net::Critic));
     let mut acts = Activations::new(&al);
     let mean = forward(Isa::Portable, &al, &actor, &s, &mut acts).to_vec();
@@ -105,14 +105,14 @@ fn check(ln: bool, isa: Isa) {
 
 #[test]
 fn gradients_match_finite_differences_without_layer_norm() {
-    for isa in common::nn::kernels::supported_isas() {
+    for isa in nn::kernels::supported_isas() {
         check(false, isa);
     }
 }
 
 #[test]
 fn gradients_match_finite_differences_with_layer_norm() {
-    for isa in common::nn::kernels::supported_isas() {
+    for isa in nn::kernels::supported_isas() {
         check(true, isa);
     }
 }

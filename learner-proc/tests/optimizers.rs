@@ -3,9 +3,9 @@
 mod support;
 
 use common::config::Method;
-use common::nn::mlp::{Activations, Layout, backward_reference, forward};
-use common::nn::{Isa, Net, log_prob_grad};
 use learner_proc::{Optimizer, StreamLearner, Transition};
+use nn::mlp::{Activations, Layout, backward_reference, forward};
+use nn::{Isa, Net, log_prob_grad};
 use support::*;
 
 /// Over a stream whose TD errors range from tiny to large, the effective step never exceeds
@@ -77,7 +77,7 @@ fn adaptive_obgd_matches_a_hand_computation() {
     cfg.eps = 1e-3;
     cfg.entropy_coeff = Some(0.1);
     let (al, cl) = (Layout::new(&arch, Net::Actor), Layout::new(&arch, Net::Critic));
-    for isa in common::nn::kernels::supported_isas() {
+    for isa in nn::kernels::supported_isas() {
         let mut l = StreamLearner::with_isa(&cfg, arch, 5, isa).unwrap();
         let stream = RandomStream::new(&arch, 6, 4, 1.0, 8);
         let mut theta = [to64(l.actor_params()), to64(l.critic_params())];

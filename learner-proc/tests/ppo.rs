@@ -6,25 +6,25 @@
 mod support;
 
 use common::config::{LearnerConfig, Method, PpoConfig};
-use common::nn::simd::Isa;
-use common::nn::{Arch, PolicyEval, load_checkpoint, log_prob, sample_gaussian};
-use common::rng::{Role, rng_for};
 use learner_proc::Transition;
 use learner_proc::ppo::{Ppo, Rollout};
 use learner_proc::ppo_stream::PpoStream;
+use nn::rng::{Role, rng_for};
+use nn::simd::Isa;
+use nn::{Arch, PolicyEval, load_checkpoint, log_prob, sample_gaussian};
 use support::*;
 
 const ENVS: usize = 16;
 
 fn arch() -> Arch {
-    Arch::mlp(4, 2, 64, 2, common::nn::LayerNorm::None)
+    Arch::mlp(4, 2, 64, 2, nn::LayerNorm::None)
 }
 
 /// Vectorised PPO on `ENVS` point masses for `iterations` rollouts; mean return of the last 200 episodes.
 fn train_vectorised(cfg: PpoConfig, iterations: usize) -> f64 {
     let arch = arch();
-    let actor = common::nn::init_actor(&arch, 0.5, -0.5, &mut rng_for(1, Role::Init, 0));
-    let critic = common::nn::init_critic(&arch, 0.5, &mut rng_for(1, Role::Init, 1));
+    let actor = nn::init_actor(&arch, 0.5, -0.5, &mut rng_for(1, Role::Init, 0));
+    let critic = nn::init_critic(&arch, 0.5, &mut rng_for(1, Role::Init, 1));
     let mut ppo = Ppo::new(cfg.clone(), arch, actor, critic, 1, Isa::detect());
     let mut envs: Vec<PointMass> = (0..ENVS).map(|i| PointMass::new(100 + i as u64)).collect();
     let mut obs: Vec<f32> = envs.iter_mut().flat_map(|e| e.reset()).collect();

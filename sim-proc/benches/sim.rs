@@ -15,8 +15,8 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, StreamRng, rng_for};
 use criterion::Criterion;
+use nn::rng::{Role, StreamRng, rng_for};
 use rand::RngExt;
 use sim_proc::Env;
 use sim_proc::robot::JointModel;

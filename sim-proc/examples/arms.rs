@@ -28,8 +28,8 @@ use std::any::Any;
 use std::path::Path;
 
 use common::config::{ScenarioConfig, TaskName};
-use common::nn::{Arch, Isa, PolicyEval, load_checkpoint, log_std_of, sample_gaussian};
-use common::rng::{Role, rng_for};
+use nn::rng::{Role, rng_for};
+use nn::{Arch, Isa, PolicyEval, load_checkpoint, log_std_of, sample_gaussian};
 use rapier3d::prelude::*;
 use serde_json::{Value, json};
 use sim_proc::Env;
@@ -156,7 +156,7 @@ fn evaluate(env: &mut Env, p: &Value) -> Result<Value, Error> {
 }
 
 /// Reset `env`'s task to the start state `init` (`{qpos, object, goal}`, each optional).
-fn reset_to(env: &mut Env, rng: &mut common::rng::StreamRng, init: &Value) -> Result<Vec<f32>, Error> {
+fn reset_to(env: &mut Env, rng: &mut nn::rng::StreamRng, init: &Value) -> Result<Vec<f32>, Error> {
     if let Some(t) = env.push_cube_mut() {
         let options = push_cube::ResetOptions {
             qpos: fixed(init, "qpos")?,

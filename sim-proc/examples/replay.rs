@@ -24,8 +24,8 @@
 
 use std::path::Path;
 
-use common::nn::{Arch, Isa, PolicyEval, load_checkpoint, log_std_of, sample_gaussian};
-use common::rng::{Role, rng_for};
+use nn::rng::{Role, rng_for};
+use nn::{Arch, Isa, PolicyEval, load_checkpoint, log_std_of, sample_gaussian};
 use rapier3d::prelude::*;
 use serde_json::{Value, json};
 use sim_proc::robot::JointModel;

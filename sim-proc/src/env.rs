@@ -2,8 +2,8 @@
 //! (evaluation worlds) drive it.
 
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use common::rng::StreamRng;
 use common::wire::Phase;
+use nn::rng::StreamRng;
 
 use crate::error::SimError;
 use crate::robot::JointModel;

@@ -13,8 +13,8 @@ use std::time::Duration;
 
 use common::ipc::{self, Inbox, IpcError, IpcNode, Namespace, Outbox, STREAM_BUFFER, Waiter, names};
 use common::liveness::{self, Activity};
-use common::rng::StreamRng;
 use common::wire::{MAX_ACT, Step, WorldInfo, check_seq, flags, world_flags, world_request};
+use nn::rng::StreamRng;
 
 use crate::SimError;
 use crate::scenario::Effects;

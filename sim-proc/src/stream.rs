@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use common::config::{RunConfig, ScenarioConfig};
 use common::records::{EpisodeRecord, EpisodesCsv, Latency};
-use common::rng::{Role, StreamRng, rng_for};
 use common::wire::{Action, MAX_OBS, PROTOCOL_VERSION, Step, WireError, action_flags, check_seq, flags};
+use nn::rng::{Role, StreamRng, rng_for};
 
 use crate::{Env, SimError};
 

@@ -4,8 +4,8 @@
 //! `impaired-joints` on transport-box (action scales and stuck joints, docs/tasks/scenarios.md).
 
 use common::config::{Perturbation, ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, rng_for};
 use common::wire::Phase;
+use nn::rng::{Role, rng_for};
 use sim_proc::tasks::{push_cube, transport_box};
 use sim_proc::{Env, SimError};
 

@@ -1,7 +1,7 @@
 //! `quadruped-reach` on real rapier physics: standing, sagging, falling, reaching, reward, seeding.
 
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, StreamRng, rng_for};
+use nn::rng::{Role, StreamRng, rng_for};
 use rand::RngExt;
 use std::path::Path;
 

@@ -2,7 +2,7 @@
 //! continues bit for bit, for every task, mid-episode and with its scenario active.
 
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, StreamRng, rng_for};
+use nn::rng::{Role, StreamRng, rng_for};
 use rand::RngExt;
 use sim_proc::Env;
 use sim_proc::EnvState;

@@ -2,8 +2,8 @@
 //! step by step) and in an evaluation world (set to `world_step_for_eval(k)` and then run).
 
 use common::config::{Perturbation, ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, rng_for};
 use common::wire::Phase;
+use nn::rng::{Role, rng_for};
 use sim_proc::tasks::quadruped_reach::{ACT_DIM, BASE_LINK_MASS, QuadrupedReach};
 use sim_proc::{Env, SimError};
 

@@ -6,7 +6,7 @@
 mod support;
 
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use common::rng::{Role, rng_for};
+use nn::rng::{Role, rng_for};
 use rapier3d::prelude::*;
 use sim_proc::Env;
 use sim_proc::Task;

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::{Method, PpoConfig, PpoSettings};
-use crate::nn::simd::Isa;
-use crate::nn::{Activation, LayerNorm};
+use nn::simd::Isa;
+use nn::{Activation, LayerNorm};
 
 /// Method and hyperparameters. Options left unset take the method's paper default in
 /// [`super::RunConfig::resolve`]; the resolved file saved in the run directory has every value filled in.

@@ -93,7 +93,7 @@ impl ConfigError {
 pub struct RunConfig {
     /// Experiment name; results go to `<out>/<experiment>/<seed>/`.
     pub experiment: String,
-    /// Master seed; every random draw of the run derives from it (see [`crate::rng`]).
+    /// Master seed; every random draw of the run derives from it (see [`nn::rng`]).
     #[serde(default)]
     pub seed: u64,
     /// Number of stream transitions (learner updates) in the run.
@@ -177,8 +177,8 @@ impl RunConfig {
     }
 
     /// The network architecture this run uses for a task with the given sizes.
-    pub fn arch(&self, obs_dim: usize, act_dim: usize) -> crate::nn::Arch {
-        crate::nn::Arch {
+    pub fn arch(&self, obs_dim: usize, act_dim: usize) -> nn::Arch {
+        nn::Arch {
             obs_dim,
             act_dim,
             hidden: self.learner.hidden,

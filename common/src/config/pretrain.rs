@@ -105,10 +105,10 @@ impl PretrainConfig {
     }
 
     /// The network architecture.
-    pub fn arch(&self) -> crate::nn::Arch {
+    pub fn arch(&self) -> nn::Arch {
         let (obs_dim, act_dim) = self.task.dims();
-        let ln = if self.layer_norm { crate::nn::LayerNorm::Affine } else { crate::nn::LayerNorm::None };
-        crate::nn::Arch::mlp(obs_dim, act_dim, self.hidden, self.hidden_layers, ln)
+        let ln = if self.layer_norm { nn::LayerNorm::Affine } else { nn::LayerNorm::None };
+        nn::Arch::mlp(obs_dim, act_dim, self.hidden, self.hidden_layers, ln)
     }
 
     /// Serialise.

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::nn::{Activation, LayerNorm};
+use nn::{Activation, LayerNorm};
 
 use super::{
     CheckpointConfig, ConfigError, EvalConfig, LearnerConfig, Method, Perturbation, PipelineConfig, PretrainConfig,

@@ -4,7 +4,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use common::config::CbpUtility;
-use common::rng::StreamRng;
+use nn::rng::StreamRng;
 use rand::RngExt;
 
 use super::network::{LayerIndex, NetIndex, Pass};

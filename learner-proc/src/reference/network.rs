@@ -5,7 +5,7 @@
 // Index loops read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
-use common::nn::{Activation, Arch, LEAKY_RELU_SLOPE, LayerNorm, Net, TensorRole};
+use nn::{Activation, Arch, LEAKY_RELU_SLOPE, LayerNorm, Net, TensorRole};
 
 /// Where one linear layer's tensors start in a network's flat parameter vector (S1).
 #[derive(Debug, Clone)]
@@ -102,7 +102,7 @@ pub fn layer_norm_moments(a: &[f64]) -> (f64, f64) {
     let h = a.len() as f64;
     let mean = a.iter().sum::<f64>() / h;
     let var = a.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / h;
-    (mean, 1.0 / (var + common::nn::LN_EPS as f64).sqrt())
+    (mean, 1.0 / (var + nn::LN_EPS as f64).sqrt())
 }
 
 /// (L2) `n = (a − μ)·r`, `y = n ⊙ γ + β`; returns `(n, y)`.

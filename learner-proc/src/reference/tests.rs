@@ -4,9 +4,9 @@
 //! with terminations and truncations.
 
 use common::config::{CbpUtility, LearnerConfig, Method};
-use common::nn::kernels::supported_isas;
-use common::nn::{Activation, Arch, Isa, LayerNorm, Net};
-use common::rng::{Role, StreamRng, rng_for, standard_normal};
+use nn::kernels::supported_isas;
+use nn::rng::{Role, StreamRng, rng_for, standard_normal};
+use nn::{Activation, Arch, Isa, LayerNorm, Net};
 use rand::RngExt;
 
 use super::policy::log_prob;
@@ -223,7 +223,7 @@ fn weight_tensor_dev(arch: &Arch, net: Net, fast: &[f32], reference: &[f64], pat
     worst
 }
 
-fn tensors(arch: &Arch, net: Net) -> Vec<common::nn::TensorSpec> {
+fn tensors(arch: &Arch, net: Net) -> Vec<nn::TensorSpec> {
     match net {
         Net::Actor => arch.actor_tensors(),
         Net::Critic => arch.critic_tensors(),
@@ -240,7 +240,7 @@ fn act_both(fast: &mut StreamLearner, reference: &mut ReferenceLearner, obs: &[f
     let mut a = vec![0.0f32; fast.arch().act_dim];
     fast.act(obs, &mut a);
     let (mean, log_std) = fast.last_act_policy();
-    let fast_log_prob = common::nn::log_prob(mean, log_std, &a);
+    let fast_log_prob = nn::log_prob(mean, log_std, &a);
     let (a_ref, mean_ref) = reference.act(obs);
     let a64 = to64(&a);
     let ref_log_prob = log_prob(&mean_ref, reference.log_std(), &a64);

@@ -3,9 +3,9 @@
 #![allow(dead_code)]
 
 use common::config::{LearnerConfig, Method};
-use common::nn::{Arch, LayerNorm, Net, TensorRole, TensorSpec};
-use common::rng::{Role, StreamRng, rng_for};
 use learner_proc::Transition;
+use nn::rng::{Role, StreamRng, rng_for};
+use nn::{Arch, LayerNorm, Net, TensorRole, TensorSpec};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 

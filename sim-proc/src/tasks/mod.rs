@@ -18,7 +18,7 @@ use std::any::Any;
 use std::path::Path;
 
 use common::config::{Perturbation, TaskConfig, TaskName};
-use common::rng::StreamRng;
+use nn::rng::StreamRng;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 

@@ -9,8 +9,8 @@ use std::path::Path;
 use rand::RngExt;
 use rapier3d::prelude::*;
 
-use common::rng::standard_normal;
 use libm::tanhf as tanh;
+use nn::rng::standard_normal;
 
 use super::{
     EpisodeState, JointDriven, MANIPULATION_DIVERGED_SPEED, Setup, StepOutcome, Task, TaskState, pose_to_obs,
@@ -21,7 +21,7 @@ use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
 use crate::world::{World, WorldSettings};
 use common::config::TaskName;
-use common::rng::StreamRng;
+use nn::rng::StreamRng;
 
 /// The robot description, embedded so the binaries need no asset path at run time.
 pub const URDF: &str = include_str!("../../assets/panda.urdf");

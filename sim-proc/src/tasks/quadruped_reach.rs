@@ -18,7 +18,7 @@ use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
 use crate::world::{PointWeight, World, WorldSettings};
 use common::config::TaskName;
-use common::rng::StreamRng;
+use nn::rng::StreamRng;
 
 /// The robot description, embedded so the binaries need no asset path at run time.
 pub const URDF: &str = include_str!("../../assets/anymal_c.urdf");

@@ -19,7 +19,7 @@ use crate::robot::{JointModel, PdGains, Robot, RobotSpec};
 use crate::scenario::{Effects, clip_action};
 use crate::world::{World, WorldSettings};
 use common::config::TaskName;
-use common::rng::StreamRng;
+use nn::rng::StreamRng;
 
 /// The robot description, embedded so the binaries need no asset path at run time.
 pub const URDF: &str = include_str!("../../assets/g1_upper_body.urdf");

@@ -2,7 +2,7 @@
 //! and a small dense solver for damped-least-squares inverse kinematics, enough for the scripted
 //! policies (not part of the library: no task needs IK).
 
-use common::rng::StreamRng;
+use nn::rng::StreamRng;
 use rand::RngExt;
 use sim_proc::Env;
 
@@ -33,8 +33,8 @@ pub fn run<const N: usize>(env: &mut Env, rng: &mut StreamRng, actions: &[[f32; 
 /// observation stays finite, the world never blows up, and episodes that are not terminated last
 /// exactly `episode_len` steps. Returns the number of episodes.
 pub fn play_wild_actions<const N: usize>(env: &mut Env, steps: usize, episode_len: u32) -> usize {
-    let mut rng = common::rng::rng_for(11, common::rng::Role::Sim, 0);
-    let mut act = common::rng::rng_for(12, common::rng::Role::Learner, 0);
+    let mut rng = nn::rng::rng_for(11, nn::rng::Role::Sim, 0);
+    let mut act = nn::rng::rng_for(12, nn::rng::Role::Learner, 0);
     env.reset(&mut rng);
     let (mut episodes, mut len) = (0, 0);
     for i in 0..steps {

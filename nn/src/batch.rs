@@ -52,8 +52,8 @@ fn rows_matvec(isa: Isa, w: &[f32], xs: &[f32], n: usize, b: &[f32], ys: &mut [f
     let block = |xs: &[f32], ys: &mut [f32]| {
         let (mut xc, mut yc) = (xs.chunks_exact(4 * n), ys.chunks_exact_mut(4 * m));
         for (x4, y4) in (&mut xc).zip(&mut yc) {
-            // A large batch takes long: count progress as it goes (`crate::liveness`).
-            crate::liveness::beat();
+            // A large batch takes long: count progress as it goes ([`crate::progress`]).
+            crate::progress::beat();
             let mut x = x4.chunks_exact(n);
             let mut y = y4.chunks_exact_mut(m);
             let mut next = || (x.next().expect("4 rows"), y.next().expect("4 rows"));
@@ -83,7 +83,7 @@ fn sum_rows(isa: Isa, coef: &[f32], stride: usize, vecs: &[f32], n: usize, out: 
         let v = |j: usize| &vecs[j * n..(j + 1) * n];
         let mut j = 0;
         while j + 4 <= terms {
-            crate::liveness::beat();
+            crate::progress::beat();
             axpy_k(isa, y, [c(j), c(j + 1), c(j + 2), c(j + 3)], [v(j), v(j + 1), v(j + 2), v(j + 3)]);
             j += 4;
         }
@@ -238,9 +238,9 @@ pub fn backward_batch(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::mlp::{Activations, backward_reference, forward};
-    use crate::nn::{Arch, LayerNorm, Net, init_actor};
+    use crate::mlp::{Activations, backward_reference, forward};
     use crate::rng::{Role, rng_for};
+    use crate::{Arch, LayerNorm, Net, init_actor};
 
     /// The batch passes equal the single-sample reference, row by row (forward) and summed (backward).
     #[test]
@@ -308,7 +308,7 @@ mod tests {
         let rows = 13;
         let x: Vec<f32> = (0..rows * 7).map(|i| ((i * 37 % 11) as f32 - 5.0) / 4.0).collect();
         let g_out: Vec<f32> = (0..rows * 3).map(|i| ((i * 13 % 7) as f32 - 3.0) / 3.0).collect();
-        for isa in crate::nn::kernels::supported_isas() {
+        for isa in crate::kernels::supported_isas() {
             let pass = |par: Par| {
                 let mut acts = BatchActs::default();
                 let out = forward_batch(isa, &layout, &params, &x, &mut acts, par).to_vec();

@@ -182,31 +182,31 @@ macro_rules! multiversion {
         = $imp:ident [$($ga:tt)*]) => {
         $(#[$meta])*
         #[allow(clippy::too_many_arguments)]
-        $vis fn $name<$($gp)*>(isa: $crate::nn::simd::Isa, $($arg: $ty),*) -> $ret {
+        $vis fn $name<$($gp)*>(isa: $crate::simd::Isa, $($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx512<$($gp)*>($($arg: $ty),*) -> $ret {
-                    $imp::<$crate::nn::simd::Avx512, $($ga)*>($($arg),*)
+                    $imp::<$crate::simd::Avx512, $($ga)*>($($arg),*)
                 }
                 #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx2<$($gp)*>($($arg: $ty),*) -> $ret {
-                    $imp::<$crate::nn::simd::Avx2, $($ga)*>($($arg),*)
+                    $imp::<$crate::simd::Avx2, $($ga)*>($($arg),*)
                 }
                 match isa {
-                    $crate::nn::simd::Isa::Portable => {}
-                    _ if !isa.is_supported() => $crate::nn::simd::unsupported(isa),
+                    $crate::simd::Isa::Portable => {}
+                    _ if !isa.is_supported() => $crate::simd::unsupported(isa),
                     // SAFETY: the CPU has AVX-512 F/VL/BW/DQ and FMA (checked just above).
-                    $crate::nn::simd::Isa::Avx512 => return unsafe { avx512::<$($ga)*>($($arg),*) },
+                    $crate::simd::Isa::Avx512 => return unsafe { avx512::<$($ga)*>($($arg),*) },
                     // SAFETY: the CPU has AVX2 and FMA (checked just above).
-                    $crate::nn::simd::Isa::Avx2 => return unsafe { avx2::<$($ga)*>($($arg),*) },
+                    $crate::simd::Isa::Avx2 => return unsafe { avx2::<$($ga)*>($($arg),*) },
                 }
             }
             #[cfg(not(target_arch = "x86_64"))]
             let _ = isa;
-            $imp::<$crate::nn::simd::Portable, $($ga)*>($($arg),*)
+            $imp::<$crate::simd::Portable, $($ga)*>($($arg),*)
         }
     };
 }
@@ -674,7 +674,7 @@ mod tests {
     /// it holds on any host.
     #[test]
     fn an_unsupported_isa_panics_instead_of_running() {
-        let name = "nn::simd::tests::an_unsupported_isa_panics_instead_of_running";
+        let name = "simd::tests::an_unsupported_isa_panics_instead_of_running";
         if std::env::var_os(ISA_CAP_VAR).is_none() {
             let out = std::process::Command::new(std::env::current_exe().unwrap())
                 .args(["--exact", name, "--nocapture", "--test-threads", "1"])

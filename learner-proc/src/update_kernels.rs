@@ -1,10 +1,10 @@
 //! The learner's fused hot loops: free functions over slices, written over explicit vectors
-//! ([`Simd`]) and compiled per [`Isa`](common::nn::Isa) by [`multiversion!`].
+//! ([`Simd`]) and compiled per [`Isa`](nn::Isa) by [`multiversion!`].
 //!
 //! One stream step touches each network's weights in two passes (docs/architecture.md, "Kernels":
 //! single passes over memory):
-//! * **pass A** (forward, [`common::nn::mlp::forward_k`]): the previous step's deferred update is
-//!   applied to a weight row ([`SgdRows`], [`AdaptiveRows`], [`AdamRows`]) right before the row's dot
+//! * **pass A** (forward, [`nn::mlp::forward_k`]): the previous step's deferred update is
+//!   applied to a weight row ([`ObGdRows`], [`AdaptiveRows`], [`AdamRows`]) right before the row's dot
 //!   products read it;
 //! * **pass B** (backward): the gradient row `ga_i·x` is folded straight into the eligibility trace (and
 //!   AdaptiveObGD's second moment), the step-size norm is accumulated, and `Wᵀga` for the layer below
@@ -14,9 +14,9 @@
 //! Element-wise results never depend on where an element sits (a tail is a zero-padded vector), so
 //! applying a deferred update row by row, tensor by tensor or in one flush gives the same bits.
 
-use common::multiversion;
-use common::nn::kernels::RowApply;
-use common::nn::simd::Simd;
+use nn::kernels::RowApply;
+use nn::multiversion;
+use nn::simd::Simd;
 
 /// Rows between two reductions of the vector norm accumulators into the f64 total.
 const ROWS_PER_REDUCE: usize = 8;
@@ -216,7 +216,7 @@ multiversion!(
 );
 
 /// [`RowApply`] of a deferred ObGD step on one weight matrix (its trace slice `z`).
-pub struct SgdRows<'a> {
+pub struct ObGdRows<'a> {
     /// The layer's trace, same shape as the weight.
     pub z: &'a mut [f32],
     /// Row length (fan-in).
@@ -227,7 +227,7 @@ pub struct SgdRows<'a> {
     pub reset: bool,
 }
 
-impl RowApply for SgdRows<'_> {
+impl RowApply for ObGdRows<'_> {
     const ACTIVE: bool = true;
     #[inline(always)]
     fn apply<S: Simd>(&mut self, row: usize, j: usize, w: S::V) -> S::V {
@@ -268,7 +268,7 @@ struct AdaptiveV<S: Simd> {
     trace_decay: S::V,
     delta: S::V,
     beta2: S::V,
-    omb2: S::V,
+    one_minus_beta2: S::V,
     inv_bias_correction: S::V,
     eps: S::V,
 }
@@ -280,7 +280,7 @@ impl<S: Simd> AdaptiveV<S> {
             trace_decay: S::splat(p.trace_decay),
             delta: S::splat(p.delta),
             beta2: S::splat(p.beta2),
-            omb2: S::splat(p.one_minus_beta2),
+            one_minus_beta2: S::splat(p.one_minus_beta2),
             inv_bias_correction: S::splat(p.inv_bias_correction),
             eps: S::splat(p.eps),
         }
@@ -291,7 +291,7 @@ impl<S: Simd> AdaptiveV<S> {
     fn step(&self, z: S::V, v: S::V, g: S::V) -> (S::V, S::V, S::V) {
         let zn = S::fma(self.trace_decay, z, g);
         let d = S::mul(self.delta, zn);
-        let vn = S::fma(S::mul(self.omb2, d), d, S::mul(self.beta2, v));
+        let vn = S::fma(S::mul(self.one_minus_beta2, d), d, S::mul(self.beta2, v));
         let r = S::rsqrt(S::fma(vn, self.inv_bias_correction, self.eps));
         (zn, vn, S::mul(S::abs(zn), r))
     }

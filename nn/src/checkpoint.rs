@@ -20,6 +20,8 @@
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, View};
@@ -177,7 +179,7 @@ pub fn save_checkpoint(
     meta.entry("format".into()).or_insert_with(|| "pt".into());
     meta.extend(shape_metadata(arch));
     let bytes = serialize_sorted(views, &meta);
-    crate::records::write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
+    write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
 }
 
 /// Write flat `f32` vectors as 1-D safetensors tensors (e.g. a resumable training state: weights plus
@@ -191,7 +193,7 @@ pub fn save_tensors(
     let views: Vec<(String, F32View)> =
         tensors.iter().map(|(n, d)| (n.to_string(), F32View { shape: vec![d.len()], data: d })).collect();
     let bytes = serialize_sorted(views, metadata);
-    crate::records::write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
+    write_atomic(path, &bytes).map_err(|source| NnError::Io { path: path.to_path_buf(), source })
 }
 
 /// A safetensors file's bytes and its `__metadata__` map.
@@ -365,11 +367,32 @@ pub fn load_checkpoint(path: &Path, arch: &Arch) -> Result<Checkpoint, NnError> 
     Ok(Checkpoint { actor, critic, metadata })
 }
 
+/// Write `bytes` to `path` so that the file is either complete or absent: into a temporary file beside
+/// it, synced, then renamed over it (and the directory synced); a failure (a full disk) removes the
+/// temporary file and leaves any older `path` as it was. Every file a run writes whole (checkpoints,
+/// records, resume states) goes through here.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    let written = File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        File::open(dir)?.sync_all()?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::{init_actor, init_critic};
     use crate::rng::{Role, rng_for};
+    use crate::{init_actor, init_critic};
 
     fn tmp(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("streamrl-ckpt-{}", std::process::id()));
@@ -441,7 +464,7 @@ mod tests {
 
     #[test]
     fn another_activation_or_layer_norm_is_refused() {
-        use crate::nn::{Activation, LayerNorm};
+        use crate::{Activation, LayerNorm};
         let paper = Arch::paper(35, 12, false);
         let leaky = Arch { activation: Activation::LeakyRelu, layer_norm: LayerNorm::Plain, ..paper };
         let actor = init_actor(&leaky, 0.9, -0.5, &mut rng_for(1, Role::Init, 0));

@@ -1,5 +1,5 @@
 //! Networks: flat-parameter MLPs with optional LayerNorm, the Gaussian policy head, sparse init and
-//! safetensors checkpoints. Math only — nothing here knows of IPC or physics.
+//! safetensors checkpoints, and the seeded RNG. Math only — nothing here knows of IPC or physics.
 //!
 //! * [`arch`]: sizes and the flat parameter layout (PyTorch names and order).
 //! * [`mlp`]: per-layer views, activations, forward pass, reference backward pass.
@@ -7,6 +7,10 @@
 //! * [`policy`]: Gaussian head, [`PolicyEval`] for frozen weights, [`sample_gaussian`].
 //! * [`init`]: sparse init (docs/algorithms/stream-ac.md (S4)).
 //! * [`checkpoint`]: safetensors load/save.
+//! * [`rng`]: the seeded random streams every draw of a run comes from.
+//! * [`progress`]: how a long batch update tells its process's supervisor it is alive.
+
+#![warn(missing_docs)]
 
 pub mod arch;
 pub mod batch;
@@ -15,6 +19,8 @@ pub mod init;
 pub mod kernels;
 pub mod mlp;
 pub mod policy;
+pub mod progress;
+pub mod rng;
 pub mod simd;
 
 pub use arch::{Activation, Arch, LEAKY_RELU_SLOPE, LN_EPS, LayerNorm, Net, TensorRole, TensorSpec};
