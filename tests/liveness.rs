@@ -11,35 +11,7 @@ mod support;
 use support::{deterministic_columns, pids_named, scratch, streamrl};
 
 fn config(dir: &Path, name: &str, steps: u64, learner: &str, extra: &str) -> PathBuf {
-    let text = format!(
-        r#"
-experiment = "{name}"
-seed = 5
-steps = {steps}
-
-[task]
-name = "quadruped-reach"
-
-[scenario]
-preset = "broken-leg"
-start = 1500
-
-[learner]
-{learner}
-
-[eval]
-every = 1000
-episodes = 3
-
-[checkpoint]
-every = 1000
-
-{extra}
-"#
-    );
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).unwrap();
-    p
+    support::broken_leg_config(dir, name, 5, steps, learner, &format!("[checkpoint]\nevery = 1000\n\n{extra}"))
 }
 
 /// Interrupts the supervisor (and so its children) if a test fails while it runs.
@@ -56,13 +28,7 @@ impl Drop for Guard {
 }
 
 fn start(cfg: &Path, out: &Path) -> Guard {
-    let child = Command::new(streamrl())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = support::spawn_run(cfg, out);
     Guard(Some(child))
 }
 

@@ -16,34 +16,8 @@ fn bin(name: &str) -> PathBuf {
 
 /// A short quadruped run: a broken leg from step 1500, evaluations every 1000 steps.
 fn short_config(dir: &Path, name: &str, steps: u64, overlap: bool, extra: &str) -> PathBuf {
-    let text = format!(
-        r#"
-experiment = "{name}"
-seed = 3
-steps = {steps}
-
-[task]
-name = "quadruped-reach"
-
-[scenario]
-preset = "broken-leg"
-start = 1500
-
-[learner]
-method = "adaptive-obgd"
-{extra}
-
-[eval]
-every = 1000
-episodes = 3
-
-[pipeline]
-overlap = {overlap}
-"#
-    );
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).unwrap();
-    p
+    let learner = format!("method = \"adaptive-obgd\"\n{extra}");
+    support::broken_leg_config(dir, name, 3, steps, &learner, &format!("[pipeline]\noverlap = {overlap}"))
 }
 
 fn run_streamrl(args: &[&str]) -> Output {
@@ -231,13 +205,7 @@ fn kill_child(victim: &str) {
     let dir = scratch(&format!("kill-{victim}"));
     let cfg = short_config(&dir, "kill", 5_000_000, false, "");
     let out = dir.join("runs");
-    let sup = Command::new(streamrl())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let sup = support::spawn_run(&cfg, &out);
     // A failing assertion must not leave a 5M-step run behind: the guard interrupts it on unwind.
     let mut sup = Interrupt(Some(sup));
     let run_dir = out.join("kill/3");
@@ -304,12 +272,7 @@ fn interrupt_is_a_clean_shutdown() {
     let dir = scratch("interrupt");
     let cfg = short_config(&dir, "int", 5_000_000, false, "");
     let out = dir.join("runs");
-    let sup = Command::new(streamrl())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
-        .stdin(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let sup = support::spawn_run(&cfg, &out);
     let mut sup = Interrupt(Some(sup));
     let run_dir = out.join("int/3");
     let t0 = Instant::now();

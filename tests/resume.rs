@@ -17,35 +17,8 @@ fn config(dir: &Path, name: &str, overlap: bool, extra: &str) -> PathBuf {
 }
 
 fn config_with(dir: &Path, name: &str, method: &str, overlap: bool, extra: &str) -> PathBuf {
-    let text = format!(
-        r#"
-experiment = "{name}"
-seed = 5
-steps = 6000
-
-[task]
-name = "quadruped-reach"
-
-[scenario]
-preset = "broken-leg"
-start = 1500
-
-[learner]
-method = "{method}"
-
-[eval]
-every = 1000
-episodes = 3
-
-[pipeline]
-overlap = {overlap}
-
-{extra}
-"#
-    );
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).unwrap();
-    p
+    let tables = format!("[pipeline]\noverlap = {overlap}\n\n{extra}");
+    support::broken_leg_config(dir, name, 5, 6000, &format!("method = \"{method}\""), &tables)
 }
 
 fn run(args: &[&str], env: &[(&str, &str)]) -> Output {
@@ -55,10 +28,6 @@ fn run(args: &[&str], env: &[(&str, &str)]) -> Output {
         cmd.env(k, v);
     }
     cmd.output().expect("running streamrl")
-}
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(streamrl()).args(args).stdin(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
 fn stderr(o: &Output) -> String {
@@ -169,7 +138,7 @@ fn killed_run_resumes_exactly(overlap: bool, damage_newest: bool) {
     let cfg = config(&dir, name, overlap, "[checkpoint]\nevery = 1000");
     let reference = reference(&dir, &cfg, name);
     let out = dir.join("runs");
-    let mut sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    let mut sup = support::spawn_run(&cfg, &out);
     let run_dir = out.join(name).join("5");
     let at = random_step();
     // To fall back past a damaged checkpoint there must be an older one.
@@ -219,7 +188,7 @@ fn clean_shutdown_resumes_exactly(name: &str, how: Stop) {
     let cfg = config(&dir, name, false, "[checkpoint]\nevery = 0");
     let reference = reference(&dir, &cfg, name);
     let out = dir.join("runs");
-    let sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    let sup = support::spawn_run(&cfg, &out);
     let run_dir = out.join(name).join("5");
     interrupt_after_evaluations(&run_dir, 2, sup, how);
     let steps = list_steps(&run_dir, Part::Learner);
@@ -251,7 +220,7 @@ fn on_failure_policy_restarts_after_a_kill_and_finishes_exactly() {
     let cfg = config(&dir, "restart", false, extra);
     let reference = reference(&dir, &cfg, "restart");
     let out = dir.join("runs");
-    let mut sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    let mut sup = support::spawn_run(&cfg, &out);
     let run_dir = out.join("restart/5");
     wait_for_checkpoint(&run_dir, random_step() / 1000 * 1000, &mut sup);
     let names = ["sim-proc", "learner-proc", "eval-proc"];
@@ -326,7 +295,7 @@ fn interrupted_method_resumes_exactly(method: &str) {
     let cfg = config_with(&dir, &name, method, false, "");
     let reference = reference(&dir, &cfg, &name);
     let out = dir.join("runs");
-    let sup = spawn(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    let sup = support::spawn_run(&cfg, &out);
     let run_dir = out.join(&name).join("5");
     interrupt_after_evaluations(&run_dir, 2, sup, Stop::Supervisor);
     assert!(run_dir.join("interrupted.safetensors").exists(), "{method}: no weights saved at the interruption");

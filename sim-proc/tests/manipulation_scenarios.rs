@@ -3,6 +3,8 @@
 //! `goal-shift` on push-cube (goal offset (0, −0.15) from the next reset, docs/tasks/scenarios.md) and
 //! `impaired-joints` on transport-box (action scales and stuck joints, docs/tasks/scenarios.md).
 
+mod support;
+
 use common::config::{Perturbation, ScenarioConfig, TaskConfig, TaskName};
 use common::wire::Phase;
 use nn::rng::{Role, rng_for};
@@ -22,21 +24,7 @@ fn world(task: TaskName, scenario: &ScenarioConfig) -> Env {
 /// A training world at stream step `t`: steps 0..t driven by the hold policy with resets at episode ends
 /// (as sim-proc drives transition `t`), then `set_stream_step(t)`.
 fn training_world(task: TaskName, scenario: &ScenarioConfig, t: u64) -> Env {
-    let mut env = world(task, scenario);
-    let mut rng = rng_for(0, Role::Sim, 0);
-    for s in 0..t {
-        env.set_stream_step(s);
-        if s == 0 {
-            env.reset(&mut rng);
-        }
-        let a = env.hold_action();
-        let o = env.step(&a);
-        if o.terminated || o.truncated {
-            env.reset(&mut rng);
-        }
-    }
-    env.set_stream_step(t);
-    env
+    support::training_world(world(task, scenario), t)
 }
 
 /// An evaluation world for the weights after `k` updates.

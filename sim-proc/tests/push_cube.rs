@@ -382,15 +382,7 @@ fn self_collision_filter_follows_the_srdf() {
 fn same_seed_gives_bit_identical_trajectories() {
     fn assert_send<T: Send>() {}
     assert_send::<Env>();
-    let actions: Vec<[f32; ACT_DIM]> = support::random_actions(&mut rng_for(9, Role::Learner, 0), 300);
-    let (mut a, mut b) = (env(), env());
-    let run_a = support::run(&mut a, &mut rng_for(7, Role::Sim, 0), &actions);
-    assert!(run_a == support::run(&mut b, &mut rng_for(7, Role::Sim, 0), &actions), "two fresh worlds diverged");
-    assert!(
-        support::run(&mut a, &mut rng_for(7, Role::Sim, 0), &actions) == run_a,
-        "a reset world depends on its history"
-    );
-    assert!(support::run(&mut b, &mut rng_for(8, Role::Sim, 0), &actions) != run_a);
+    support::assert_reproducible::<ACT_DIM>(env, 300);
 }
 
 /// Random, huge, NaN and infinite actions never produce a non-finite observation or reward; episodes

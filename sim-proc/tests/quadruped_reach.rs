@@ -1,7 +1,9 @@
 //! `quadruped-reach` on real rapier physics: standing, sagging, falling, reaching, reward, seeding.
 
+mod support;
+
 use common::config::{ScenarioConfig, TaskConfig, TaskName};
-use nn::rng::{Role, StreamRng, rng_for};
+use nn::rng::{Role, rng_for};
 use rand::RngExt;
 use std::path::Path;
 
@@ -238,40 +240,11 @@ fn reward_follows_the_observation_and_rises_toward_the_goal() {
     }
 }
 
-fn random_actions(rng: &mut StreamRng, n: usize) -> Vec<[f32; ACT_DIM]> {
-    (0..n).map(|_| std::array::from_fn(|_| rng.random::<f32>() * 2.0 - 1.0)).collect()
-}
-
-fn run(env: &mut Env, rng: &mut StreamRng, actions: &[[f32; ACT_DIM]]) -> Vec<u32> {
-    let mut bits = Vec::new();
-    env.reset(rng);
-    for a in actions {
-        let o = env.step(a);
-        bits.extend(env.obs().iter().map(|x| x.to_bits()));
-        bits.push(o.reward.to_bits());
-        if o.terminated || o.truncated {
-            env.reset(rng);
-            bits.extend(env.obs().iter().map(|x| x.to_bits()));
-        }
-    }
-    bits
-}
-
 /// Same seed, same actions: bit-identical trajectories, also for a world with a different history
 /// (every reset restores the same physics state).
 #[test]
 fn same_seed_gives_bit_identical_trajectories() {
-    let actions = random_actions(&mut rng_for(9, Role::Learner, 0), 450);
-    let mut a = env();
-    let mut b = env();
-    let run_a = run(&mut a, &mut rng_for(7, Role::Sim, 0), &actions);
-    let run_b = run(&mut b, &mut rng_for(7, Role::Sim, 0), &actions);
-    assert!(run_a == run_b, "two fresh worlds diverged");
-    // `a` now has a past; the same seed must still replay exactly.
-    let again = run(&mut a, &mut rng_for(7, Role::Sim, 0), &actions);
-    assert!(again == run_a, "a reset world depends on its history");
-    let other_seed = run(&mut b, &mut rng_for(8, Role::Sim, 0), &actions);
-    assert!(other_seed != run_a, "another seed must draw other goals");
+    support::assert_reproducible::<ACT_DIM>(env, 450);
 }
 
 /// Random, huge and NaN actions never produce a non-finite observation or reward.
@@ -341,7 +314,7 @@ fn set_state_reproduces_a_moving_robot() {
     for model in [JointModel::Impulse, JointModel::Multibody] {
         let mut a = Env::with_joint_model(&task(), &ScenarioConfig::default(), model).unwrap();
         let mut b = Env::with_joint_model(&task(), &ScenarioConfig::default(), model).unwrap();
-        let actions = random_actions(&mut rng_for(21, Role::Learner, 0), 33);
+        let actions = support::random_actions::<ACT_DIM>(&mut rng_for(21, Role::Learner, 0), 33);
         a.reset(&mut rng_for(3, Role::Sim, 0));
         for act in &actions[..30] {
             a.step(act);

@@ -1,6 +1,8 @@
 //! Each scenario changes exactly what it should from its start step on, in a training world (driven
 //! step by step) and in an evaluation world (set to `world_step_for_eval(k)` and then run).
 
+mod support;
+
 use common::config::{Perturbation, ScenarioConfig, TaskConfig, TaskName};
 use common::wire::Phase;
 use nn::rng::{Role, rng_for};
@@ -23,20 +25,7 @@ fn quad(env: &Env) -> &QuadrupedReach {
 
 /// A training world at stream step `t` (set before the reset, as sim-proc does for transition `t`).
 fn training_world(scenario: &ScenarioConfig, t: u64) -> Env {
-    let mut env = Env::new(&task(), scenario).unwrap();
-    let mut rng = rng_for(0, Role::Sim, 0);
-    for s in 0..t {
-        env.set_stream_step(s);
-        if s == 0 {
-            env.reset(&mut rng);
-        }
-        let a = env.hold_action();
-        if env.step(&a).truncated {
-            env.reset(&mut rng);
-        }
-    }
-    env.set_stream_step(t);
-    env
+    support::training_world(Env::new(&task(), scenario).unwrap(), t)
 }
 
 /// An evaluation world for the weights after `k` updates: a fresh world at `world_step_for_eval(k)`.

@@ -2,6 +2,7 @@
 #![allow(dead_code)] // each test file uses some of these
 
 use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
 
 pub mod slurm;
 
@@ -51,4 +52,46 @@ pub fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// A short quadruped run's config, written to `dir/<name>.toml`: a broken leg from step 1500 and
+/// evaluations of 3 episodes every 1000 steps; `learner` is the body of `[learner]`, `extra` more tables.
+pub fn broken_leg_config(dir: &Path, name: &str, seed: u64, steps: u64, learner: &str, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"
+experiment = "{name}"
+seed = {seed}
+steps = {steps}
+
+[task]
+name = "quadruped-reach"
+
+[scenario]
+preset = "broken-leg"
+start = 1500
+
+[learner]
+{learner}
+
+[eval]
+every = 1000
+episodes = 3
+
+{extra}
+"#
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Start `streamrl run <cfg> --out <out> --quiet` (stdout and stderr piped, for the test to read).
+pub fn spawn_run(cfg: &Path, out: &Path) -> Child {
+    Command::new(streamrl())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }

@@ -1,8 +1,12 @@
-//! Helpers shared by the manipulation tests: random action streams and bit-level trajectory records,
+//! Helpers shared by the task tests: random action streams, bit-level trajectory records and the
+//! reproducibility check built on them, a training world driven to a stream step,
 //! and a small dense solver for damped-least-squares inverse kinematics, enough for the scripted
 //! policies (not part of the library: no task needs IK).
 
-use nn::rng::StreamRng;
+// Each test binary uses its own subset.
+#![allow(dead_code)]
+
+use nn::rng::{Role, StreamRng, rng_for};
 use rand::RngExt;
 use sim_proc::Env;
 
@@ -26,6 +30,37 @@ pub fn run<const N: usize>(env: &mut Env, rng: &mut StreamRng, actions: &[[f32; 
         }
     }
     bits
+}
+
+/// Same seed, same `steps` random actions: bit-identical trajectories from two fresh worlds, and again
+/// from a world with a past (every reset restores the same physics state); another seed differs.
+pub fn assert_reproducible<const N: usize>(make: impl Fn() -> Env, steps: usize) {
+    let actions = random_actions::<N>(&mut rng_for(9, Role::Learner, 0), steps);
+    let (mut a, mut b) = (make(), make());
+    let run_a = run(&mut a, &mut rng_for(7, Role::Sim, 0), &actions);
+    assert!(run_a == run(&mut b, &mut rng_for(7, Role::Sim, 0), &actions), "two fresh worlds diverged");
+    assert!(run(&mut a, &mut rng_for(7, Role::Sim, 0), &actions) == run_a, "a reset world depends on its history");
+    assert!(run(&mut b, &mut rng_for(8, Role::Sim, 0), &actions) != run_a, "another seed must draw other starts");
+}
+
+/// `env` as a training world at stream step `t`: steps 0..t driven by the hold policy with resets at
+/// episode ends, each step's stream step set before it (as sim-proc drives transition `t`), then
+/// `set_stream_step(t)`.
+pub fn training_world(mut env: Env, t: u64) -> Env {
+    let mut rng = rng_for(0, Role::Sim, 0);
+    for s in 0..t {
+        env.set_stream_step(s);
+        if s == 0 {
+            env.reset(&mut rng);
+        }
+        let a = env.hold_action();
+        let o = env.step(&a);
+        if o.terminated || o.truncated {
+            env.reset(&mut rng);
+        }
+    }
+    env.set_stream_step(t);
+    env
 }
 
 /// Play `steps` wild actions (uniform in ±5, with NaN and ±∞ entries every ~90 steps) from
