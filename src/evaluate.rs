@@ -78,6 +78,7 @@ pub fn run(run: &RunDir) -> anyhow::Result<RunSummary> {
         last_success_rate: last_success_rate(&eval_csv),
         mode: RunMode::Evaluate,
         restarts: 0,
+        reports_success: None,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
     summary.write(&run.dir)?;

@@ -102,6 +102,7 @@ pub fn run(run: &RunDir, progress: bool) -> anyhow::Result<RunSummary> {
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: RunMode::InProcess,
         restarts: 0,
+        reports_success: None,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
     summary.write(&run.dir)?;

@@ -15,6 +15,12 @@
 //! may include the evaluation at exactly `start` (unchanged world) and it skips the first adaptation
 //! evaluations for as long as the policy still succeeds at least half of the time. That rule is
 //! available as [`Window::SeedScript`] for comparison; the reports use [`Window::AfterStart`].
+//!
+//! **Worlds without success.** An external world that reports no success (no `info["success"]`,
+//! docs/protocol.md, "External worlds") has a success rate of 0 everywhere; its metrics are taken of
+//! the mean return instead ([`Measure::Return`]), over the same window. SEED's "success < 0.5" rule has
+//! no counterpart for returns, so with [`Window::SeedScript`] such a window starts at the first
+//! evaluation with step ≥ start.
 
 use std::path::{Path, PathBuf};
 
@@ -111,6 +117,31 @@ pub fn scenario_name(cfg: &RunConfig) -> &'static str {
     }
 }
 
+/// What a run's metrics are taken of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub enum Measure {
+    /// The success rate (every task of ours, and external worlds that report success).
+    #[default]
+    Success,
+    /// The mean return, for worlds that report no success (see the module docs).
+    Return,
+}
+
+impl Measure {
+    /// The measured value of an evaluation.
+    pub fn of(self, row: &EvalRow) -> f64 {
+        match self {
+            Measure::Success => row.success_rate,
+            Measure::Return => row.mean_return,
+        }
+    }
+
+    /// The measure of a run whose world does (`true`) or does not report success.
+    pub fn for_world(reports_success: bool) -> Self {
+        if reports_success { Measure::Success } else { Measure::Return }
+    }
+}
+
 /// Which evaluations count as the adaptation phase M1 (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Window {
@@ -123,13 +154,15 @@ pub enum Window {
 }
 
 /// The M1 evaluations of a run whose scenario starts at `start` (every evaluation when there is no
-/// scenario). `rows` must be in step order, as [`read_eval_csv`] returns them.
-pub fn adaptation_window(rows: &[EvalRow], start: Option<u64>, window: Window) -> &[EvalRow] {
+/// scenario), for metrics of `measure`. `rows` must be in step order, as [`read_eval_csv`] returns them.
+pub fn adaptation_window(rows: &[EvalRow], start: Option<u64>, window: Window, measure: Measure) -> &[EvalRow] {
     let Some(start) = start else { return rows };
-    let first = match window {
-        Window::AfterStart => rows.iter().position(|r| ScenarioConfig::world_step_for_eval(r.step) >= start),
-        Window::SeedScript if start == 0 => Some(0),
-        Window::SeedScript => rows.iter().position(|r| r.step >= start && r.success_rate < 0.5),
+    let first = match (window, measure) {
+        (Window::AfterStart, _) => rows.iter().position(|r| ScenarioConfig::world_step_for_eval(r.step) >= start),
+        (Window::SeedScript, _) if start == 0 => Some(0),
+        (Window::SeedScript, Measure::Success) => rows.iter().position(|r| r.step >= start && r.success_rate < 0.5),
+        // No success to fall below 0.5 (see the module docs).
+        (Window::SeedScript, Measure::Return) => rows.iter().position(|r| r.step >= start),
     };
     first.map_or(&rows[rows.len()..], |i| &rows[i..])
 }
@@ -143,30 +176,30 @@ pub fn masd(xs: &[f64]) -> Option<f64> {
     Some(total / (xs.len() - 1) as f64)
 }
 
-/// A run's metrics over its M1 window.
+/// A run's metrics over its M1 window, of its [`Measure`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunMetrics {
     /// Evaluations in the window.
     pub evaluations: usize,
-    /// Max success rate.
-    pub max_success: f64,
-    /// Mean success rate.
-    pub mean_success: f64,
-    /// MASD of the success rate (none for a single evaluation).
+    /// Max success rate (or return).
+    pub max: f64,
+    /// Mean success rate (or return).
+    pub mean: f64,
+    /// MASD of the success rate (or return; none for a single evaluation).
     pub masd: Option<f64>,
 }
 
 impl RunMetrics {
-    /// Metrics of the success rates in `window`; none for an empty window.
-    pub fn of(window: &[EvalRow]) -> Option<Self> {
-        let xs: Vec<f64> = window.iter().map(|r| r.success_rate).collect();
+    /// Metrics of `measure` over the evaluations in `window`; none for an empty window.
+    pub fn of(window: &[EvalRow], measure: Measure) -> Option<Self> {
+        let xs: Vec<f64> = window.iter().map(|r| measure.of(r)).collect();
         if xs.is_empty() {
             return None;
         }
         Some(Self {
             evaluations: xs.len(),
-            max_success: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            mean_success: xs.iter().sum::<f64>() / xs.len() as f64,
+            max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            mean: xs.iter().sum::<f64>() / xs.len() as f64,
             masd: masd(&xs),
         })
     }
@@ -255,13 +288,13 @@ mod tests {
                 wall_seconds: 0.25
             }
         );
-        let w = adaptation_window(&all, Some(30), Window::AfterStart);
+        let w = adaptation_window(&all, Some(30), Window::AfterStart, Measure::Success);
         assert_eq!(w.iter().map(|r| r.step).collect::<Vec<_>>(), [40, 50, 60, 70]);
         assert!(w.iter().all(|r| r.phase == "adaptation"), "the window is the adaptation-phase evaluations");
-        let m = RunMetrics::of(w).unwrap();
+        let m = RunMetrics::of(w, Measure::Success).unwrap();
         assert_eq!(m.evaluations, 4);
-        assert_eq!(m.max_success, 0.6);
-        assert!((m.mean_success - 0.3).abs() < 1e-12, "{}", m.mean_success);
+        assert_eq!(m.max, 0.6);
+        assert!((m.mean - 0.3).abs() < 1e-12, "{}", m.mean);
         // |0.3−0.1| + |0.2−0.3| + |0.6−0.2| = 0.7 over N−1 = 3.
         assert!((m.masd.unwrap() - 0.7 / 3.0).abs() < 1e-12, "{:?}", m.masd);
     }
@@ -272,7 +305,7 @@ mod tests {
         let rows: Vec<(u64, f64)> = (0..=200).map(|i| (i * 10_000, (i % 7) as f64 / 10.0)).collect();
         let all = read_eval_csv(&dir.file(&csv_text(&rows, 500_000))).unwrap();
         assert_eq!(all.len(), 201);
-        let w = adaptation_window(&all, Some(500_000), Window::AfterStart);
+        let w = adaptation_window(&all, Some(500_000), Window::AfterStart, Measure::Success);
         assert_eq!(w.len(), 150, "docs/experiment.md: evaluations at 510k … 2M");
         assert_eq!((w[0].step, w[149].step), (510_000, 2_000_000));
     }
@@ -282,12 +315,16 @@ mod tests {
         let rows = [(0, 0.0), (10, 0.5), (20, 0.25)];
         let dir = Scratch::new("zero");
         let all = read_eval_csv(&dir.file(&csv_text(&rows, 0))).unwrap();
-        assert_eq!(adaptation_window(&all, Some(0), Window::AfterStart).len(), 3);
-        assert_eq!(adaptation_window(&all, None, Window::AfterStart).len(), 3, "no scenario: every evaluation");
+        assert_eq!(adaptation_window(&all, Some(0), Window::AfterStart, Measure::Success).len(), 3);
+        assert_eq!(
+            adaptation_window(&all, None, Window::AfterStart, Measure::Success).len(),
+            3,
+            "no scenario: every evaluation"
+        );
         // A start after the last evaluation leaves an empty window and no metrics.
-        let w = adaptation_window(&all, Some(20), Window::AfterStart);
+        let w = adaptation_window(&all, Some(20), Window::AfterStart, Measure::Success);
         assert!(w.is_empty());
-        assert_eq!(RunMetrics::of(w), None);
+        assert_eq!(RunMetrics::of(w, Measure::Success), None);
     }
 
     #[test]
@@ -295,16 +332,51 @@ mod tests {
         let rows = [(0, 0.9), (10, 0.9), (20, 0.8), (30, 0.7), (40, 0.4), (50, 0.9)];
         let dir = Scratch::new("seed");
         let all = read_eval_csv(&dir.file(&csv_text(&rows, 20))).unwrap();
-        let ours = adaptation_window(&all, Some(20), Window::AfterStart);
+        let ours = adaptation_window(&all, Some(20), Window::AfterStart, Measure::Success);
         assert_eq!(ours.iter().map(|r| r.step).collect::<Vec<_>>(), [30, 40, 50]);
-        let seed = adaptation_window(&all, Some(20), Window::SeedScript);
+        let seed = adaptation_window(&all, Some(20), Window::SeedScript, Measure::Success);
         assert_eq!(seed.iter().map(|r| r.step).collect::<Vec<_>>(), [40, 50]);
         // SEED's rule may include the evaluation at exactly `start` (unchanged world) when it is below 0.5.
         let rows = [(0, 0.2), (10, 0.3), (20, 0.1), (30, 0.9)];
         let all = read_eval_csv(&dir.file(&csv_text(&rows, 20))).unwrap();
-        let seed = adaptation_window(&all, Some(20), Window::SeedScript);
+        let seed = adaptation_window(&all, Some(20), Window::SeedScript, Measure::Success);
         assert_eq!(seed.iter().map(|r| r.step).collect::<Vec<_>>(), [20, 30]);
-        assert_eq!(adaptation_window(&all, Some(0), Window::SeedScript).len(), 4, "PPO without warm start");
+        assert_eq!(
+            adaptation_window(&all, Some(0), Window::SeedScript, Measure::Success).len(),
+            4,
+            "PPO without warm start"
+        );
+    }
+
+    #[test]
+    fn a_world_without_success_is_measured_by_its_return() {
+        // Pendulum-like returns; success is 0 throughout, as eval-proc writes it for such a world.
+        let dir = Scratch::new("return");
+        let mut text = HEADER.to_string();
+        for (step, ret) in [(0, -1200.0), (10, -900.0), (20, -800.0), (30, -1100.0), (40, -600.0), (50, -700.0)] {
+            let phase = if step >= 21 { "adaptation" } else { "warm-start" };
+            text.push_str(&format!("{step},{phase},0,{ret},200,5,0.1\n"));
+        }
+        let all = read_eval_csv(&dir.file(&text)).unwrap();
+        let w = adaptation_window(&all, Some(20), Window::AfterStart, Measure::Return);
+        assert_eq!(w.iter().map(|r| r.step).collect::<Vec<_>>(), [30, 40, 50]);
+        let m = RunMetrics::of(w, Measure::Return).unwrap();
+        assert_eq!((m.evaluations, m.max), (3, -600.0));
+        assert!((m.mean - (-800.0)).abs() < 1e-9, "{m:?}");
+        // |−600 − (−1100)| + |−700 − (−600)| = 600 over N − 1 = 2.
+        assert!((m.masd.unwrap() - 300.0).abs() < 1e-9, "{m:?}");
+        // The same rows by success: all zeros.
+        let s = RunMetrics::of(w, Measure::Success).unwrap();
+        assert_eq!((s.max, s.mean, s.masd), (0.0, 0.0, Some(0.0)));
+        // SEED's rule waits for success < 0.5, which a success of 0 meets at once: from step 20 on. For
+        // returns there is no such test: from the first evaluation at or after the start, also step 20.
+        let seed = adaptation_window(&all, Some(20), Window::SeedScript, Measure::Return);
+        assert_eq!(seed.iter().map(|r| r.step).collect::<Vec<_>>(), [20, 30, 40, 50]);
+        // A success rate that stays high would keep SEED's window shut; returns do not.
+        let high: Vec<EvalRow> = all.iter().cloned().map(|r| EvalRow { success_rate: 0.9, ..r }).collect();
+        assert!(adaptation_window(&high, Some(20), Window::SeedScript, Measure::Success).is_empty());
+        assert_eq!(adaptation_window(&high, Some(20), Window::SeedScript, Measure::Return).len(), 4);
+        assert_eq!((Measure::for_world(true), Measure::for_world(false)), (Measure::Success, Measure::Return));
     }
 
     #[test]
@@ -313,17 +385,20 @@ mod tests {
         assert_eq!(masd(&[0.4]), None);
         assert_eq!(masd(&[0.4, 0.4, 0.4]), Some(0.0));
         assert_eq!(masd(&[0.0, 1.0, 0.0, 1.0]), Some(1.0));
-        let single = RunMetrics::of(&[EvalRow {
-            step: 1,
-            phase: "adaptation".into(),
-            success_rate: 0.06,
-            mean_return: 0.0,
-            mean_length: 0.0,
-            episodes: 50,
-            wall_seconds: 0.0,
-        }])
+        let single = RunMetrics::of(
+            &[EvalRow {
+                step: 1,
+                phase: "adaptation".into(),
+                success_rate: 0.06,
+                mean_return: 0.0,
+                mean_length: 0.0,
+                episodes: 50,
+                wall_seconds: 0.0,
+            }],
+            Measure::Success,
+        )
         .unwrap();
-        assert_eq!((single.max_success, single.mean_success, single.masd), (0.06, 0.06, None));
+        assert_eq!((single.max, single.mean, single.masd), (0.06, 0.06, None));
     }
 
     #[test]

@@ -59,8 +59,8 @@ pub enum Metric {
 impl Metric {
     fn of(self, m: &RunMetrics) -> Option<f64> {
         match self {
-            Metric::Max => Some(m.max_success),
-            Metric::Mean => Some(m.mean_success),
+            Metric::Max => Some(m.max),
+            Metric::Mean => Some(m.mean),
             Metric::Masd => m.masd,
         }
     }

@@ -109,12 +109,15 @@ impl RunDir {
         if lock.try_lock().is_err() {
             bail!("{} is in use by another streamrl run", dir.display());
         }
-        // A previous run's status must not outlive it: until this run finishes, the directory says so.
-        match std::fs::remove_file(dir.join("run.json")) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(e).with_context(|| format!("removing the old {}", dir.join("run.json").display()));
+        // A previous run's status must not outlive it: until this run finishes, the directory says so
+        // (and so does what its world said of itself).
+        for name in ["run.json", WorldRecord::FILE] {
+            match std::fs::remove_file(dir.join(name)) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(e).with_context(|| format!("removing the old {}", dir.join(name).display()));
+                }
+                _ => {}
             }
-            _ => {}
         }
         let text =
             format!("# Resolved config of this run (every default filled in); streamrl wrote it.\n{}", cfg.to_toml());
@@ -212,6 +215,10 @@ pub struct RunSummary {
     pub mode: RunMode,
     /// Times the supervisor restarted the pipeline from a checkpoint (`supervisor.restart`).
     pub restarts: u32,
+    /// Whether the evaluation world reports success: an external world's answer ([`WorldRecord`]);
+    /// not written for our own tasks, which all do.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reports_success: Option<bool>,
     /// What the run's bits depend on besides its config and seed.
     pub provenance: Provenance,
 }
@@ -231,6 +238,10 @@ pub struct RunRecord {
     pub steps_per_second: f64,
     /// How it was made.
     pub mode: RunMode,
+    /// Whether its evaluation world reports success; absent for our own tasks (and in runs from before
+    /// it was recorded), which all do.
+    #[serde(default)]
+    pub reports_success: Option<bool>,
     /// The world it was made in; absent in runs from before world versions were recorded.
     #[serde(default)]
     pub provenance: Option<RecordedProvenance>,
@@ -259,6 +270,12 @@ impl RunRecord {
         over_all.into_iter().chain(rate).reduce(f64::max)
     }
 
+    /// Whether the run's success rates mean anything: false for an external world without a success
+    /// signal (docs/protocol.md, "External worlds"), whose runs are reported by their return.
+    pub fn reports_success(&self) -> bool {
+        self.reports_success.unwrap_or(true)
+    }
+
     /// The world version the run was made in (runs from before versions were recorded were all made in
     /// version 1 of their task's world).
     pub fn world(&self, task: common::config::TaskName) -> String {
@@ -269,6 +286,37 @@ impl RunRecord {
     pub fn stale_world(&self, task: common::config::TaskName) -> Option<String> {
         let (made_in, now) = (self.world(task), sim_proc::tasks::world_version(task));
         (made_in != now).then(|| format!("made in world {made_in}, the task's world is now {now}"))
+    }
+}
+
+/// What an external world said of itself after the run's evaluations (`world.json`, written by
+/// eval-proc and folded into `run.json` by the supervisor). Asked after the evaluations, not at the
+/// start: a world may only know whether it reports success once it has stepped (docs/protocol.md,
+/// "External worlds").
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WorldRecord {
+    /// The world's name from its handshake (e.g. a gymnasium id).
+    pub name: String,
+    /// The handshake's `HAS_SUCCESS` flag.
+    pub reports_success: bool,
+}
+
+impl WorldRecord {
+    /// The file in a run directory.
+    pub const FILE: &'static str = "world.json";
+
+    /// Write `<dir>/world.json`.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        let path = dir.join(Self::FILE);
+        common::records::write_atomic(&path, (serde_json::to_string_pretty(self)? + "\n").as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// `<dir>/world.json`: none if there is none; an error naming the file if it does not parse.
+    pub fn read(dir: &Path) -> anyhow::Result<Option<Self>> {
+        let path = dir.join(Self::FILE);
+        let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+        serde_json::from_str(&text).map(Some).with_context(|| format!("{}: unreadable world record", path.display()))
     }
 }
 
@@ -369,6 +417,7 @@ mod tests {
             wall_seconds,
             steps_per_second,
             mode: RunMode::ThreeProcess,
+            reports_success: None,
             provenance: None,
         };
         // Resumed at 1M: the last session made 1M steps in 1000 s.
@@ -378,5 +427,44 @@ mod tests {
         // Records from before the rate was read back.
         assert_eq!(rec(2000.0, 0.0).seconds_per_step(), Some(1e-3));
         assert_eq!(rec(1.0, 0.0).world(common::config::TaskName::PushCube), "push-cube/1");
+    }
+
+    /// A run.json without `reports_success` (every run of our tasks, and every run from before it was
+    /// recorded) reports success; an external world's answer is written and read back.
+    #[test]
+    fn success_is_reported_unless_the_record_says_otherwise() {
+        let dir = std::env::temp_dir().join(format!("streamrl-run-record-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let old = r#"{"status": "complete", "steps": 40, "wall_seconds": 1.5, "mode": "three-process"}"#;
+        std::fs::write(dir.join("run.json"), old).unwrap();
+        let r = RunRecord::read(&dir).unwrap().unwrap();
+        assert_eq!((r.reports_success, r.reports_success()), (None, true));
+        let cfg = RunConfig::from_toml(
+            "experiment = \"x\"\nsteps = 40\n[task]\nname = \"quadruped-reach\"\n[learner]\nmethod = \"obgd\"\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        for reports_success in [None, Some(false), Some(true)] {
+            let summary = RunSummary {
+                status: RunStatus::Complete,
+                steps: 40,
+                wall_seconds: 1.5,
+                steps_per_second: 30.0,
+                last_success_rate: Some(0.0),
+                mode: RunMode::ThreeProcess,
+                restarts: 0,
+                reports_success,
+                provenance: Provenance::of(&cfg),
+            };
+            summary.write(&dir).unwrap();
+            let text = std::fs::read_to_string(dir.join("run.json")).unwrap();
+            assert_eq!(text.contains("reports_success"), reports_success.is_some(), "{text}");
+            let r = RunRecord::read(&dir).unwrap().unwrap();
+            assert_eq!(r.reports_success(), reports_success != Some(false), "{text}");
+        }
+        let world = WorldRecord { name: "Pendulum-v1".into(), reports_success: false };
+        world.write(&dir).unwrap();
+        assert_eq!(WorldRecord::read(&dir).unwrap(), Some(world));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

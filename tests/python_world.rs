@@ -179,8 +179,39 @@ fn a_gymnasium_world_is_learnt_through_the_real_processes() {
     assert!(episodes.lines().count() > 100, "episodes.csv: {} lines", episodes.lines().count());
     let cfg = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
     assert!(cfg.contains("obs_dim = 1") && cfg.contains("act_dim = 1"), "handshake sizes not recorded:\n{cfg}");
+    let record = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
+    assert!(record.contains("\"reports_success\": true"), "the world's success flag not recorded:\n{record}");
     no_leftovers(&run_dir);
     eprintln!("learnt in {:.1} s", t0.elapsed().as_secs_f64());
+}
+
+/// A world without `info["success"]` is recorded as such (`run.json` `reports_success: false`), and
+/// `streamrl report` tabulates and plots its return instead of its success rate
+/// (docs/experiment.md, "Metrics").
+#[test]
+fn a_world_without_success_is_reported_by_its_return() {
+    let Some(py) = python() else { return };
+    let dir = scratch("python-world-no-success");
+    let config = reach_config(&dir, &py, 2_500, &["--no-success"], "");
+    let out = dir.join("out");
+    let r = run(&config, &out);
+    assert!(r.status.success(), "run failed: {}", String::from_utf8_lossy(&r.stderr));
+    let run_dir = out.join("reach/0");
+    let record = std::fs::read_to_string(run_dir.join("run.json")).unwrap();
+    assert!(record.contains("\"reports_success\": false"), "{record}");
+    let world = std::fs::read_to_string(run_dir.join("world.json")).unwrap();
+    assert!(world.contains("Reach1D"), "{world}");
+    no_leftovers(&run_dir);
+    let report = Command::new(streamrl()).args(["report", out.to_str().unwrap()]).output().expect("streamrl report");
+    assert!(report.status.success(), "report failed: {}", String::from_utf8_lossy(&report.stderr));
+    let table = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    assert!(table.starts_with("# Average returns ± std across seeds on external"), "{table}");
+    assert!(table.contains("external (No Change) Max return | external (No Change) Mean return"), "{table}");
+    // Returns of the reach task are negative (−|a − t| per step); a success rate would be 0.000.
+    let row = table.lines().find(|l| l.starts_with("| ObGD |")).unwrap_or_else(|| panic!("{table}"));
+    assert!(row.contains("-"), "not returns: {row}");
+    let svg = std::fs::read_to_string(out.join("curves.svg")).unwrap();
+    assert!(svg.contains("mean return") && svg.contains("Return over the stream"), "the plot's axis");
 }
 
 /// Sizes the learner's network does not take are refused at the handshake, naming both.

@@ -123,6 +123,11 @@ impl Evaluator {
         })
     }
 
+    /// The evaluation world (e.g. to ask an external world what it reports).
+    pub fn env_mut(&mut self) -> &mut Env {
+        &mut self.env
+    }
+
     /// The architecture snapshots must have.
     pub fn arch(&self) -> Arch {
         self.arch

@@ -65,16 +65,24 @@ impl ExternalWorld {
         w.requests
             .wait_for_subscribers(1, timeout, &format!("the {role} world to subscribe"), &w.stop)
             .map_err(|e| w.fail(e))?;
-        w.send_hello()?;
+        w.hello(timeout)?;
+        w.close_on_drop = true;
+        Ok(w)
+    }
+
+    /// Shake hands (again): ask for the world's [`WorldInfo`], wait up to `timeout` for it and check it.
+    /// Asked again after stepping, its [`world_flags`] can say more than at the start: a world may only
+    /// learn that it reports success from its first step (docs/protocol.md, "External worlds").
+    pub fn hello(&mut self, timeout: Duration) -> Result<&WorldInfo, SimError> {
+        self.send_hello()?;
         let info = loop {
-            let sample = w.infos.receive_wait(&w.waiter, &w.stop, Some(timeout)).map_err(|e| w.fail(e))?;
-            if sample.payload().seq == w.seq {
+            let sample = self.infos.receive_wait(&self.waiter, &self.stop, Some(timeout)).map_err(|e| self.fail(e))?;
+            if sample.payload().seq == self.seq {
                 break *sample.payload();
             }
         };
-        w.accept(info)?;
-        w.close_on_drop = true;
-        Ok(w)
+        self.accept(info)?;
+        Ok(&self.info)
     }
 
     /// Open the link without the handshake (the supervisor's, which polls [`Self::try_info`] while it
@@ -162,7 +170,7 @@ impl ExternalWorld {
         &self.info
     }
 
-    /// Whether the world reports success.
+    /// Whether the world reports success, as of the last handshake ([`Self::hello`]).
     pub fn has_success(&self) -> bool {
         self.info.flags & world_flags::HAS_SUCCESS != 0
     }

@@ -13,6 +13,8 @@ use common::wire::{EvalReport, WireError};
 use eval_proc::Evaluator;
 use sim_proc::external::{self, ExternalWorld};
 
+use crate::run_dir::WorldRecord;
+
 /// The process's main loop; its exit code.
 pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
     ipc::die_with_parent();
@@ -111,6 +113,18 @@ pub fn run(args: ProcArgs) -> anyhow::Result<ExitCode> {
             report.mean_return,
             report.wall_seconds
         );
+    }
+    if let Some(world) = evaluator.env_mut().task_as_mut::<ExternalWorld>() {
+        // Asked now rather than at the start: the world has stepped through every evaluation, so its
+        // success flag is known (docs/protocol.md, "External worlds"). The report reads it back.
+        let info = world.hello(external::STARTUP_TIMEOUT)?;
+        let record = WorldRecord { name: info.name(), reports_success: world.has_success() };
+        tracing::info!(
+            "eval-proc: the world {} {}",
+            record.name,
+            if record.reports_success { "reports success" } else { "reports no success: returns only" }
+        );
+        record.write(&args.run_dir)?;
     }
     latency.write(&args.run_dir, "eval")?;
     Ok(ExitCode::SUCCESS)

@@ -8,7 +8,7 @@ use common::config::RunConfig;
 
 use super::{Column, RowKey, row_key};
 use crate::evaluate;
-use crate::metrics::{self, EvalRow, RunMetrics, Window};
+use crate::metrics::{self, EvalRow, Measure, RunMetrics, Window};
 use crate::run_dir::{RunMode, RunStatus};
 
 /// One complete run, read back from its directory.
@@ -20,13 +20,13 @@ pub struct RunRecord {
     pub cfg: RunConfig,
     /// Table row.
     pub row: RowKey,
-    /// Its column: task and scenario.
+    /// Its column: task, scenario, and what is measured (success, or the return of a world without it).
     pub column: Column,
     /// The scenario's first perturbed transition.
     pub start: Option<u64>,
     /// Every evaluation.
     pub evals: Vec<EvalRow>,
-    /// Metrics over M1 (none when M1 is empty).
+    /// Metrics of `column.measure` over M1 (none when M1 is empty).
     pub metrics: Option<RunMetrics>,
     /// Wall time of the run (`run.json`), seconds.
     pub wall_seconds: f64,
@@ -84,11 +84,12 @@ fn read_run(dir: &Path, window: Window) -> anyhow::Result<Option<RunRecord>> {
         bail!("eval.csv has {} of {} evaluations", evals.len(), expected.len());
     }
     let start = metrics::scenario_start(&cfg.scenario);
-    let metrics = RunMetrics::of(metrics::adaptation_window(&evals, start, window));
+    let measure = Measure::for_world(record.reports_success());
+    let metrics = RunMetrics::of(metrics::adaptation_window(&evals, start, window, measure), measure);
     Ok(Some(RunRecord {
         dir: dir.to_path_buf(),
         row: row_key(&cfg, evaluate_only),
-        column: Column::of(&cfg),
+        column: Column::of(&cfg, measure),
         start,
         cfg,
         evals,

@@ -1,5 +1,5 @@
-//! The learning curves in numbers: per panel (a column) one curve per row, success rate mean ± std
-//! over seeds, with every run's change aligned.
+//! The learning curves in numbers: per panel (a column) one curve per row, success rate (or, for a
+//! return column, return) mean ± std over seeds, with every run's change aligned.
 
 use std::collections::BTreeMap;
 
@@ -7,7 +7,7 @@ use super::collect::distinct_rows;
 use super::{Column, RowKey, RunRecord};
 use crate::metrics::MeanStd;
 
-/// One learning curve of a panel: success rate mean ± std over seeds at each (aligned) step.
+/// One learning curve of a panel: success rate (or return) mean ± std over seeds at each (aligned) step.
 #[derive(Debug, Clone)]
 pub struct Curve {
     /// Row (method).
@@ -54,7 +54,7 @@ pub fn panels(runs: &[RunRecord]) -> Vec<Panel> {
             let series = by_row.entry(row.clone()).or_default();
             for e in &r.evals {
                 let x = (e.step as i128 + shift).max(0) as u64;
-                series.entry(x).or_default().push(e.success_rate);
+                series.entry(x).or_default().push(r.column.measure.of(e));
             }
         }
         let curves = by_row

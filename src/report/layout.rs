@@ -4,7 +4,7 @@
 
 use common::config::{Method, RunConfig};
 
-use crate::metrics;
+use crate::metrics::{self, Measure};
 
 /// Table 1's learning rows, in the paper's order: (method, label). Methods not listed
 /// follow them under their config name.
@@ -32,19 +32,23 @@ pub const SCENARIOS: [(&str, &str); 5] = [
 const TASKS: [(&str, &str); 3] =
     [("quadruped-reach", ""), ("push-cube", "Push Cube"), ("transport-box", "Transport Box")];
 
-/// A table column and a plot panel: one scenario of one task.
+/// A table column and a plot panel: one scenario of one task, and what its numbers are of. Runs whose
+/// worlds report no success are measured by their return (docs/experiment.md, "Metrics"), so they are
+/// columns of their own and never averaged with success rates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Column {
     /// Task config name, e.g. `push-cube`.
     pub task: &'static str,
     /// Scenario preset name (`custom` if none matches).
     pub scenario: &'static str,
+    /// Success rate, or return.
+    pub measure: Measure,
 }
 
 impl Column {
-    /// The column of a run.
-    pub fn of(cfg: &RunConfig) -> Self {
-        Self { task: cfg.task.name.name(), scenario: metrics::scenario_name(cfg) }
+    /// The column of a run measured by `measure`.
+    pub fn of(cfg: &RunConfig, measure: Measure) -> Self {
+        Self { task: cfg.task.name.name(), scenario: metrics::scenario_name(cfg), measure }
     }
 
     /// A column of the quadruped's table (Table 1).
@@ -52,10 +56,24 @@ impl Column {
         self.task == TASKS[0].0
     }
 
-    /// Sort key: the paper's task order, then its scenario order.
-    pub(super) fn rank(&self) -> (usize, usize, &'static str, &'static str) {
+    /// A column of the manipulation tasks' table (Table 3).
+    pub fn is_manipulation(&self) -> bool {
+        TASKS[1..].iter().any(|(t, _)| *t == self.task)
+    }
+
+    /// Sort key: the paper's task order, then its scenario order, success before return.
+    pub(super) fn rank(&self) -> (usize, usize, &'static str, &'static str, Measure) {
         let task = TASKS.iter().position(|(t, _)| *t == self.task).unwrap_or(TASKS.len());
-        (task, scenario_label(self.scenario).0, self.task, self.scenario)
+        (task, scenario_label(self.scenario).0, self.task, self.scenario, self.measure)
+    }
+
+    /// What the column's numbers are: " return" after its Max/Mean headers for a return column,
+    /// nothing for success rates.
+    pub(super) fn unit(&self) -> &'static str {
+        match self.measure {
+            Measure::Success => "",
+            Measure::Return => " return",
+        }
     }
 
     /// "Broken Leg" for the quadruped (Table 1), "Push Cube (Goal Shift)" for the others (Table 3).
@@ -68,11 +86,12 @@ impl Column {
         }
     }
 
-    /// CSV column prefix: `broken_leg` for the quadruped, `push_cube_goal_shift` for the others.
+    /// CSV column prefix: `broken_leg` for the quadruped, `push_cube_goal_shift` for the others,
+    /// `external_none_return` for a return column.
     pub(super) fn csv_key(&self) -> String {
         let key =
             if self.is_quadruped() { self.scenario.to_string() } else { format!("{}-{}", self.task, self.scenario) };
-        key.replace('-', "_")
+        format!("{key}{}", self.unit()).replace(['-', ' '], "_")
     }
 }
 

@@ -10,6 +10,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::{Panel, RowKey};
 use crate::figure::{FONT, register_font};
+use crate::metrics::Measure;
 
 /// Colour of a row: fixed per method so a method looks the same in every panel and report.
 fn row_color(row: &RowKey) -> RGBColor {
@@ -108,7 +109,7 @@ where
     let lines = layout.iter().map(|(l, _, _)| l + 1).max().unwrap_or(1);
     let (title, rest) = root.split_vertically(70);
     let (body, legend) = rest.split_vertically(h - 70 - legend_h(lines));
-    draw_title(&root, &title).map_err(e)?;
+    draw_title(&root, &title, panels).map_err(e)?;
     let rows = panels.len().div_ceil(cols).max(1);
     for (panel, area) in panels.iter().zip(body.split_evenly((rows, cols))) {
         draw_panel(&area, panel, &color_of).map_err(e)?;
@@ -123,9 +124,19 @@ fn centered(size: u32) -> TextStyle<'static> {
 }
 
 /// One line when it fits (two or more panels); a title and a subtitle on a single panel's width.
-fn draw_title<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+fn draw_title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &DrawingArea<DB, Shift>,
+    panels: &[Panel],
+) -> DrawResult<DB> {
     let w = root.dim_in_pixel().0;
-    let (head, tail) = ("Success rate over the stream", "mean ± std over seeds (dashed line: the change)");
+    let has = |m| panels.iter().any(|p| p.column.measure == m);
+    let head = match (has(Measure::Success), has(Measure::Return)) {
+        (_, false) => "Success rate over the stream",
+        (false, true) => "Return over the stream",
+        (true, true) => "Success rate and return over the stream",
+    };
+    let tail = "mean ± std over seeds (dashed line: the change)";
     let one_line = format!("{head}: {tail}");
     let title_font = (FONT, 27).into_font();
     if root.estimate_text_size(&one_line, &title_font.into()).is_ok_and(|s| s.0 + 40 <= w) {
@@ -148,6 +159,12 @@ fn draw_panel<DB: DrawingBackend>(
         Some(b) => format!("{} (change at step {})", panel.column.label(), human_steps(b)),
         None => panel.column.label(),
     };
+    // Success rates on [0, 1] (a little room below 0, labels above 1); returns on their own range,
+    // with room above for the labels.
+    let (y_lo, y_hi, label_y) = match panel.column.measure {
+        Measure::Success => (Y_MIN, 1.1, 1.05),
+        Measure::Return => return_range(panel),
+    };
     let mut chart = ChartBuilder::on(area)
         .caption(caption, (FONT, 25))
         .margin_left(14)
@@ -156,17 +173,29 @@ fn draw_panel<DB: DrawingBackend>(
         .margin_bottom(8)
         .x_label_area_size(64)
         .y_label_area_size(76)
-        .build_cartesian_2d(0f64..x_max, Y_MIN..1.1f64)?;
+        .build_cartesian_2d(0f64..x_max, y_lo..y_hi)?;
     let x_fmt = |v: &f64| if x_max < 0.1 { format!("{:.0}k", v * 1e3) } else { format!("{v:.2}") };
     let x_desc = if x_max < 0.1 { "stream step (thousands)" } else { "stream step (millions)" };
+    let span = y_hi - y_lo;
+    let y_fmt = |v: &f64| match panel.column.measure {
+        Measure::Success if (-1e-9..=1.0 + 1e-9).contains(v) => format!("{v:.1}"),
+        Measure::Success => String::new(),
+        Measure::Return if span >= 50.0 => format!("{v:.0}"),
+        Measure::Return if span >= 5.0 => format!("{v:.1}"),
+        Measure::Return => format!("{v:.2}"),
+    };
+    let y_desc = match panel.column.measure {
+        Measure::Success => "success rate",
+        Measure::Return => "mean return",
+    };
     chart
         .configure_mesh()
         .x_desc(x_desc)
-        .y_desc("success rate")
+        .y_desc(y_desc)
         .x_labels(6)
         .y_labels(6)
         .x_label_formatter(&x_fmt)
-        .y_label_formatter(&|v| if (-1e-9..=1.0 + 1e-9).contains(v) { format!("{v:.1}") } else { String::new() })
+        .y_label_formatter(&y_fmt)
         .label_style((FONT, 18))
         .axis_desc_style((FONT, 21))
         .light_line_style(RGBColor(235, 235, 235))
@@ -175,8 +204,13 @@ fn draw_panel<DB: DrawingBackend>(
     for c in &panel.curves {
         let color = color_of(&c.row);
         let x = |s: u64| s as f64 / 1e6;
-        let upper = c.points.iter().map(|p| (x(p.0), (p.1 + p.2).min(1.0)));
-        let lower = c.points.iter().rev().map(|p| (x(p.0), (p.1 - p.2).max(0.0)));
+        // A success rate's band stays within [0, 1]; a return's is not bounded.
+        let (lo, hi) = match panel.column.measure {
+            Measure::Success => (0.0, 1.0),
+            Measure::Return => (f64::NEG_INFINITY, f64::INFINITY),
+        };
+        let upper = c.points.iter().map(|p| (x(p.0), (p.1 + p.2).min(hi)));
+        let lower = c.points.iter().rev().map(|p| (x(p.0), (p.1 - p.2).max(lo)));
         let band: Vec<(f64, f64)> = upper.chain(lower).collect();
         chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.16))))?;
         chart.draw_series(LineSeries::new(c.points.iter().map(|p| (x(p.0), p.1)), color.stroke_width(3)))?;
@@ -184,13 +218,14 @@ fn draw_panel<DB: DrawingBackend>(
     if let Some(b) = panel.boundary {
         let bx = b as f64 / 1e6;
         let style = ShapeStyle::from(&BLACK.mix(0.65)).stroke_width(2);
-        chart.draw_series(DashedLineSeries::new(vec![(bx, Y_MIN), (bx, 1.1)], 9, 6, style))?;
-        // Above y = 1, where no curve or band can be, so the labels never cover data.
+        chart.draw_series(DashedLineSeries::new(vec![(bx, y_lo), (bx, y_hi)], 9, 6, style))?;
+        // Above y = 1 (above every return's band), where no curve or band can be, so the labels never
+        // cover data.
         let grey = BLACK.mix(0.75);
         let label = |pos| TextStyle::from((FONT, 18).into_font()).color(&grey).pos(Pos::new(pos, VPos::Center));
         chart.draw_series([
-            Text::new("warm start  ", (bx, 1.05), label(HPos::Right)),
-            Text::new("  adaptation", (bx, 1.05), label(HPos::Left)),
+            Text::new("warm start  ", (bx, label_y), label(HPos::Right)),
+            Text::new("  adaptation", (bx, label_y), label(HPos::Left)),
         ])?;
     }
     Ok(())
@@ -211,6 +246,18 @@ fn draw_legend<DB: DrawingBackend>(
         legend.draw(&Text::new(label.clone(), (x + 50, y), legend_text.clone()))?;
     }
     Ok(())
+}
+
+/// The y range of a return panel and the height of its labels: its bands' extent, 5 % below and 15 %
+/// above for the warm-start/adaptation labels (a flat curve gets ± 1).
+fn return_range(panel: &Panel) -> (f64, f64, f64) {
+    let points = panel.curves.iter().flat_map(|c| &c.points);
+    let (lo, hi) =
+        points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1 - p.2), hi.max(p.1 + p.2)));
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+    let span = if hi - lo > 1e-9 { hi - lo } else { 2.0 };
+    let (lo, hi) = if hi - lo > 1e-9 { (lo, hi) } else { (lo - 1.0, hi + 1.0) };
+    (lo - 0.05 * span, hi + 0.15 * span, hi + 0.08 * span)
 }
 
 /// `500k`, `1.5M`.
@@ -245,7 +292,7 @@ pub fn plot_curves(panels: &[Panel], png: &Path, svg: &Path) -> anyhow::Result<(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::fixtures::record;
+    use crate::report::fixtures::{external, record};
     use crate::report::{Tables, panels};
 
     #[test]
@@ -275,5 +322,27 @@ mod tests {
         assert_eq!(l.iter().map(|e| e.0).collect::<Vec<_>>(), [0, 0, 1, 1, 2]);
         assert_eq!(l[0].1, (500 - 380) / 2);
         assert_eq!(l[4].1, (500 - 190) / 2);
+    }
+
+    /// A return panel is drawn on the returns' own range, beside a success panel.
+    #[test]
+    fn return_panels_are_drawn_on_their_own_range() {
+        let runs = [
+            external("obgd", 0, &[-1200.0, -1000.0, -900.0, -700.0, -500.0], false),
+            record("obgd", "broken-leg", 0, &[0.0, 0.0, 0.0, 0.5, 0.5], false),
+        ];
+        let p = panels(&runs);
+        let ret = p.iter().find(|p| p.column.measure == Measure::Return).unwrap();
+        let (lo, hi, label) = return_range(ret);
+        assert!(lo < -1200.0 && hi > -500.0 && label > -500.0 && label < hi, "{lo} {hi} {label}");
+        let dir = std::env::temp_dir().join(format!("streamrl-plot-return-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (png, svg) = (dir.join("c.png"), dir.join("c.svg"));
+        plot_curves(&p, &png, &svg).unwrap();
+        let text = std::fs::read_to_string(&svg).unwrap();
+        assert!(text.contains("mean return") && text.contains("success rate"), "both axes");
+        assert!(text.contains("Success rate and return over the stream"), "the title names both");
+        assert!(std::fs::metadata(&png).unwrap().len() > 0);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -7,14 +7,14 @@ use anyhow::anyhow;
 
 use super::collect::distinct_rows;
 use super::{Column, RowKey, RunRecord};
-use crate::metrics::{MeanStd, RunMetrics, Window};
+use crate::metrics::{MeanStd, Measure, RunMetrics, Window};
 
-/// One cell of the tables: a (row, column) over seeds.
+/// One cell of the tables: a (row, column) over seeds, of the column's measure.
 #[derive(Debug, Clone)]
 pub struct Cell {
-    /// Max success over M1, mean ± std over seeds.
+    /// Max success (or return) over M1, mean ± std over seeds.
     pub max: MeanStd,
-    /// Mean success over M1, mean ± std over seeds.
+    /// Mean success (or return) over M1, mean ± std over seeds.
     pub mean: MeanStd,
     /// MASD over M1, over the seeds that have one.
     pub masd: Option<MeanStd>,
@@ -35,6 +35,9 @@ pub struct Tables {
     pub cells: BTreeMap<(RowKey, Column), Cell>,
     /// Runs with an empty M1 window (named in the notes).
     pub empty_windows: Vec<String>,
+    /// Rows whose runs in one task and scenario are measured differently (some worlds report success,
+    /// some do not): tabulated apart, a success column and a return column, and named in the notes.
+    pub split_measures: Vec<String>,
 }
 
 impl Tables {
@@ -50,6 +53,22 @@ impl Tables {
                 None => empty_windows.push(r.dir.display().to_string()),
             }
         }
+        // A column per measure keeps success rates and returns apart; say where that split a row's seeds.
+        let mut measures: BTreeMap<(&str, &str, &str), BTreeSet<Measure>> = BTreeMap::new();
+        for (row, col) in values.keys() {
+            measures.entry((&row.label, col.task, col.scenario)).or_default().insert(col.measure);
+        }
+        let split_measures = measures
+            .iter()
+            .filter(|(_, m)| m.len() > 1)
+            .map(|((row, task, scenario), _)| {
+                format!(
+                    "{row} in {} ({scenario}): some runs' worlds report success and some do not; \
+                     their success rates and returns are separate columns",
+                    task
+                )
+            })
+            .collect();
         let mut cells = BTreeMap::new();
         for (key, v) in values {
             let col = |f: &dyn Fn(&RunMetrics) -> f64| MeanStd::of(&v.iter().map(|(_, m)| f(m)).collect::<Vec<_>>());
@@ -57,8 +76,8 @@ impl Tables {
             cells.insert(
                 key,
                 Cell {
-                    max: col(&|m| m.max_success).expect("a cell has runs"),
-                    mean: col(&|m| m.mean_success).expect("a cell has runs"),
+                    max: col(&|m| m.max).expect("a cell has runs"),
+                    mean: col(&|m| m.mean).expect("a cell has runs"),
                     masd: MeanStd::of(&masds),
                     seeds: v.iter().map(|(s, _)| *s).collect(),
                     per_seed: v.iter().map(|(_, m)| *m).collect(),
@@ -68,7 +87,7 @@ impl Tables {
         let rows: BTreeSet<RowKey> = cells.keys().map(|(r, _)| r.clone()).collect();
         let mut columns: Vec<Column> = cells.keys().map(|(_, c)| *c).collect::<BTreeSet<_>>().into_iter().collect();
         columns.sort_by_key(Column::rank);
-        Self { rows: rows.into_iter().collect(), columns, cells, empty_windows }
+        Self { rows: rows.into_iter().collect(), columns, cells, empty_windows, split_measures }
     }
 
     fn cell(&self, row: &RowKey, column: Column) -> Option<&Cell> {
@@ -77,16 +96,44 @@ impl Tables {
 
     /// Every column is a manipulation task: the paper's Table 3 rather than Table 1.
     pub(super) fn manipulation_only(&self) -> bool {
-        !self.columns.iter().any(Column::is_quadruped)
+        self.columns.iter().all(Column::is_manipulation)
     }
 
-    /// Which of the paper's tables these columns are, and of which tasks.
-    fn paper_tables(&self) -> (&'static str, &'static str) {
-        match (self.manipulation_only(), self.columns.iter().all(Column::is_quadruped)) {
-            (true, _) => ("Table 3", "manipulation"),
-            (false, true) => ("Table 1", "quadruped"),
-            (false, false) => ("Tables 1 and 3", "quadruped and manipulation"),
+    /// Which of the paper's tables these columns are ("Table 1. ", none for tasks of no table of the
+    /// paper), and of which tasks.
+    fn paper_tables(&self) -> (&'static str, String) {
+        let paper = self.columns.iter().all(|c| c.is_quadruped() || c.is_manipulation());
+        let table = match (self.manipulation_only(), self.columns.iter().all(Column::is_quadruped)) {
+            _ if !paper => "",
+            (true, _) => "Table 3. ",
+            (false, true) => "Table 1. ",
+            (false, false) => "Tables 1 and 3. ",
+        };
+        let mut tasks: Vec<&str> = Vec::new();
+        for c in &self.columns {
+            let name = if c.is_quadruped() {
+                "quadruped"
+            } else if c.is_manipulation() {
+                "manipulation"
+            } else {
+                c.task
+            };
+            if !tasks.contains(&name) {
+                tasks.push(name);
+            }
         }
+        let tasks = match tasks.split_last() {
+            Some((last, [])) => last.to_string(),
+            Some((last, rest)) => format!("{} and {last}", rest.join(", ")),
+            None => "quadruped".to_string(),
+        };
+        (table, tasks)
+    }
+
+    /// Which measures the columns have: (success rates, returns).
+    fn measures(&self) -> (bool, bool) {
+        let has = |m| self.columns.iter().any(|c| c.measure == m);
+        (has(Measure::Success) || self.columns.is_empty(), has(Measure::Return))
     }
 
     /// The most common number of seeds per cell (cells with another count are marked).
@@ -131,16 +178,37 @@ fn window_note(window: Window) -> &'static str {
     }
 }
 
+/// What the notes say about return columns, whose M1 has no success to fall below 0.5.
+fn return_note(window: Window) -> &'static str {
+    match window {
+        Window::AfterStart => {
+            "Columns marked return are of worlds that report no success: their max, mean and MASD are of the \
+             evaluations' mean return, over the same M1. SEED's success < 0.5 rule does not apply to returns; \
+             with `--window seed-script` their M1 starts at the first evaluation with step ≥ the scenario's start."
+        }
+        Window::SeedScript => {
+            "Columns marked return are of worlds that report no success: their max, mean and MASD are of the \
+             evaluations' mean return. SEED's success < 0.5 rule does not apply to returns: their M1 starts at \
+             the first evaluation with step ≥ the scenario's start."
+        }
+    }
+}
+
 fn notes(t: &Tables, left_out: &[String], window: Window) -> String {
+    let returns = if t.measures().1 { format!("\n{}\n", return_note(window)) } else { String::new() };
     let mut s = format!(
-        "\n{}\nMean ± population std over seeds; {} per cell unless marked (n=…).\n",
+        "\n{}\n{returns}Mean ± population std over seeds; {} per cell unless marked (n=…).\n",
         window_note(window),
         match t.usual_seeds() {
             1 => "1 seed".to_string(),
             n => format!("{n} seeds"),
         }
     );
-    for (what, list) in [("Runs with an empty M1 window", &t.empty_windows), ("Runs left out", &left_out.to_vec())] {
+    for (what, list) in [
+        ("Runs with an empty M1 window", &t.empty_windows),
+        ("Measured apart", &t.split_measures),
+        ("Runs left out", &left_out.to_vec()),
+    ] {
         if !list.is_empty() {
             let _ = writeln!(s, "\n{what}:\n");
             for l in list {
@@ -156,11 +224,15 @@ fn notes(t: &Tables, left_out: &[String], window: Window) -> String {
 pub fn table1_markdown(t: &Tables, left_out: &[String], window: Window) -> String {
     let usual = t.usual_seeds();
     let (table, tasks) = t.paper_tables();
-    let mut s =
-        format!("# {table}. Average success rates ± std across seeds on {tasks} adaptation scenarios\n\n| Method |");
+    let what = match t.measures() {
+        (true, false) => "success rates",
+        (false, _) => "returns",
+        (true, true) => "success rates (returns where marked)",
+    };
+    let mut s = format!("# {table}Average {what} ± std across seeds on {tasks} adaptation scenarios\n\n| Method |");
     for col in &t.columns {
-        let l = col.label();
-        let _ = write!(s, " {l} Max | {l} Mean |");
+        let (l, u) = (col.label(), col.unit());
+        let _ = write!(s, " {l} Max{u} | {l} Mean{u} |");
     }
     s.push_str("\n|---|");
     s.push_str(&"---|---|".repeat(t.columns.len()));
@@ -196,13 +268,19 @@ pub fn table1_markdown(t: &Tables, left_out: &[String], window: Window) -> Strin
 /// quadruped only; manipulation columns get the same metric).
 pub fn table2_markdown(t: &Tables, left_out: &[String], window: Window) -> String {
     let usual = t.usual_seeds();
-    let tasks = t.paper_tables().1;
+    let (table, tasks) = t.paper_tables();
+    let table = if table.is_empty() { "" } else { "Table 2. " };
+    let of = match t.measures() {
+        (true, false) => "",
+        (false, _) => " of the return",
+        (true, true) => " (of the return where marked)",
+    };
     let mut s = format!(
-        "# Table 2. Average MASD ± std across seeds during the {tasks} adaptation phase (lower is more stable)\n\n\
+        "# {table}Average MASD{of} ± std across seeds during the {tasks} adaptation phase (lower is more stable)\n\n\
          | Method |"
     );
     for col in &t.columns {
-        let _ = write!(s, " {} |", col.label());
+        let _ = write!(s, " {}{} |", col.label(), col.unit());
     }
     s.push_str("\n|---|");
     s.push_str(&"---|".repeat(t.columns.len()));
@@ -290,7 +368,7 @@ pub fn table2_csv(t: &Tables) -> anyhow::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::fixtures::{record, record_of, task_cfg};
+    use crate::report::fixtures::{external, record, record_of, task_cfg};
     use crate::report::panels;
 
     #[test]
@@ -307,7 +385,7 @@ mod tests {
         let t = Tables::new(&runs);
         let labels: Vec<&str> = t.rows.iter().map(|r| r.label.as_str()).collect();
         assert_eq!(labels, ["Adam", "AdaptiveObGD + LN", "Pretrained Policy", "Pretrained Policy (with LN)"]);
-        let quad = |scenario| Column { task: "quadruped-reach", scenario };
+        let quad = |scenario| Column { task: "quadruped-reach", scenario, measure: Measure::Success };
         assert_eq!(t.columns, ["broken-leg", "goal-shift", "slippery-floor"].map(quad));
         let ln = t.cell(&t.rows[1], quad("broken-leg")).unwrap();
         // M1 = steps 30, 40 (world step ≥ 20): seed 0 → max 0.6, mean 0.4; seed 1 → max 0.4, mean 0.3.
@@ -367,5 +445,87 @@ mod tests {
         assert_eq!(labels, ["Goal Shift", "Push Cube (Goal Shift)", "Transport Box (Impaired Joints)"]);
         assert!(table1_markdown(&t, &[], Window::AfterStart).starts_with("# Tables 1 and 3."));
         assert_eq!(panels(&mixed).len(), 3);
+    }
+
+    #[test]
+    fn worlds_without_success_are_tabulated_by_return() {
+        // Pendulum-like returns; M1 = steps 30, 40 (world step ≥ 20): seed 0 → max −500, mean −600, MASD
+        // 200; seed 1 → max −600, mean −700, MASD 200.
+        let runs = vec![
+            external("obgd", 0, &[-1200.0, -1000.0, -900.0, -700.0, -500.0], false),
+            external("obgd", 1, &[-1100.0, -1000.0, -1000.0, -800.0, -600.0], false),
+        ];
+        let t = Tables::new(&runs);
+        let col = Column { task: "external", scenario: "custom", measure: Measure::Return };
+        assert_eq!(t.columns, [col]);
+        let c = t.cell(&t.rows[0], col).unwrap();
+        assert!((c.max.mean + 550.0).abs() < 1e-9 && (c.max.std - 50.0).abs() < 1e-9, "{c:?}");
+        assert!((c.mean.mean + 650.0).abs() < 1e-9 && (c.mean.std - 50.0).abs() < 1e-9, "{c:?}");
+        assert!((c.masd.unwrap().mean - 200.0).abs() < 1e-9, "{c:?}");
+        let md = table1_markdown(&t, &[], Window::AfterStart);
+        assert!(md.starts_with("# Average returns ± std across seeds on external adaptation scenarios\n"), "{md}");
+        assert!(md.contains("| Method | external (custom) Max return | external (custom) Mean return |"), "{md}");
+        assert!(md.contains("| ObGD | **-550.000** ± 50.000 | **-650.000** ± 50.000 |"), "{md}");
+        assert!(md.contains("SEED's success < 0.5 rule does not apply to returns"), "{md}");
+        assert!(!md.contains("success rates"), "{md}");
+        let seed_md = table1_markdown(&t, &[], Window::SeedScript);
+        assert!(
+            seed_md.contains("their M1 starts at the first evaluation with step ≥ the scenario's start"),
+            "{seed_md}"
+        );
+        let md2 = table2_markdown(&t, &[], Window::AfterStart);
+        assert!(md2.starts_with("# Average MASD of the return ± std across seeds during the external"), "{md2}");
+        assert!(md2.contains("| Method | external (custom) return |"), "{md2}");
+        assert!(md2.contains("| ObGD | 200.000 ± 0.000 |"), "{md2}");
+        assert!(
+            table1_csv(&t).unwrap().starts_with("method,external_custom_return_max,external_custom_return_max_std,")
+        );
+        assert!(table2_csv(&t).unwrap().starts_with("method,external_custom_return_masd,"));
+        let p = panels(&runs);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].column.measure, Measure::Return);
+        assert_eq!(
+            p[0].curves[0].points.iter().map(|q| q.1).collect::<Vec<_>>(),
+            [-1150.0, -1000.0, -950.0, -750.0, -550.0]
+        );
+    }
+
+    #[test]
+    fn success_and_return_are_never_averaged_together() {
+        // Seed 2's world reported success (another version of the script, say): its own column.
+        let runs = vec![
+            external("obgd", 0, &[-1200.0, -1000.0, -900.0, -700.0, -500.0], false),
+            external("obgd", 1, &[-1100.0, -1000.0, -1000.0, -800.0, -600.0], false),
+            external("obgd", 2, &[0.0, 0.1, 0.2, 0.4, 0.6], true),
+            record("obgd", "broken-leg", 0, &[0.0, 0.0, 0.0, 0.2, 0.6], false),
+        ];
+        let t = Tables::new(&runs);
+        let ext = |measure| Column { task: "external", scenario: "custom", measure };
+        let quad = Column { task: "quadruped-reach", scenario: "broken-leg", measure: Measure::Success };
+        assert_eq!(t.columns, [quad, ext(Measure::Success), ext(Measure::Return)]);
+        let row = &t.rows[0];
+        assert_eq!(t.cell(row, ext(Measure::Return)).unwrap().seeds, [0, 1]);
+        let success = t.cell(row, ext(Measure::Success)).unwrap();
+        assert_eq!((success.seeds.as_slice(), success.max.mean), (&[2][..], 0.6));
+        assert_eq!(t.split_measures.len(), 1, "{:?}", t.split_measures);
+        let md = table1_markdown(&t, &[], Window::AfterStart);
+        assert!(
+            md.starts_with(
+                "# Average success rates (returns where marked) ± std across seeds on quadruped and external"
+            ),
+            "{md}"
+        );
+        assert!(md.contains("| Broken Leg Max | Broken Leg Mean | external (custom) Max | external (custom) Mean | external (custom) Max return |"), "{md}");
+        assert!(
+            md.contains(
+                "Measured apart:\n\n- ObGD in external (custom): some runs' worlds report success and some do not"
+            ),
+            "{md}"
+        );
+        // The bold best is per column: a return is never compared with a success rate.
+        assert!(md.contains("| ObGD | **0.600** ± 0.000 | **0.400** ± 0.000 | **0.600** ± 0.000 | **0.500** ± 0.000 | **-550.000** ± 50.000 (n=2) |"), "{md}");
+        let md2 = table2_markdown(&t, &[], Window::AfterStart);
+        assert!(md2.contains("# Average MASD (of the return where marked) ± std"), "{md2}");
+        assert_eq!(panels(&runs).len(), 3);
     }
 }

@@ -229,6 +229,18 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         // Otherwise the steps made by every attempt of this command over its wall time.
         _ => steps.saturating_sub(first_step.unwrap_or(0)) as f64 / wall_seconds.max(1e-9),
     };
+    // An external world's answer, as eval-proc recorded it after its evaluations (an eval-proc that
+    // could not write it failed, so a complete run has it); our tasks all report success.
+    let reports_success = match run.cfg.task.name {
+        common::config::TaskName::External => match crate::run_dir::WorldRecord::read(&run.dir) {
+            Ok(w) => w.map(|w| w.reports_success),
+            Err(e) => {
+                tracing::warn!("{e:#}");
+                None
+            }
+        },
+        _ => None,
+    };
     let summary = RunSummary {
         status,
         steps,
@@ -237,6 +249,7 @@ pub fn run_observed(run: &RunDir, opts: &Options, observer: &mut dyn Observer) -
         last_success_rate: last_success_rate(&run.dir.join("eval.csv")),
         mode: RunMode::ThreeProcess,
         restarts,
+        reports_success,
         provenance: crate::run_dir::Provenance::of(&run.cfg),
     };
     if let Err(write) = summary.write(&run.dir) {

@@ -5,6 +5,7 @@ Observation: the target t ~ U(-1, 1), drawn at reset from the seed streamrl pass
 truncated after 20 steps. A random policy returns about -8, one that has learnt a = t about -0.05;
 `--flip-reward` makes the training world reward moving away (what a learner with a sign-flipped
 update does on the true reward) while evaluation keeps the true reward: success then falls to 0.
+`--no-success` leaves `info["success"]` out: a world without a success signal, reported by its return.
 """
 
 import sys
@@ -16,12 +17,13 @@ from streamrl_world import serve
 
 
 class Reach(gym.Env):
-    def __init__(self, flip=False, obs_dim=1, act_dim=1):
+    def __init__(self, flip=False, obs_dim=1, act_dim=1, success_info=True):
         # Extra observation entries are zero, extra actions ignored (`--obs-dim`/`--act-dim`: the wire at
         # a real task's sizes, e.g. Humanoid-v5's 348 and 17).
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (obs_dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
         self.sign = -1.0 if flip else 1.0
+        self.success_info = success_info
         self.t = 0.0
         self.n = 0
 
@@ -41,7 +43,8 @@ class Reach(gym.Env):
         self.n += 1
         success = err < 0.1
         reward = self.sign * -err
-        return self._obs(), reward, success, self.n >= 20, {"success": success}
+        info = {"success": success} if self.success_info else {}
+        return self._obs(), reward, success, self.n >= 20, info
 
 
 if __name__ == "__main__":
@@ -53,4 +56,5 @@ if __name__ == "__main__":
         hits = [a.split("=", 1)[1] for a in sys.argv if a.startswith(f"--{name}=")]
         return int(hits[0]) if hits else default
 
-    serve(Reach(flip=flip, obs_dim=arg("obs-dim", 1), act_dim=arg("act-dim", 1)), name="Reach1D")
+    env = Reach(flip=flip, obs_dim=arg("obs-dim", 1), act_dim=arg("act-dim", 1), success_info="--no-success" not in sys.argv)
+    serve(env, name="Reach1D")
