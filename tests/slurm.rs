@@ -12,7 +12,9 @@ mod support;
 use support::slurm::Cluster;
 use support::{deterministic_columns, scratch, streamrl};
 
-const STEPS: u64 = 8000;
+// Long enough (≈ 20 s of learning) that a requeue or signal sent after the first checkpoint still
+// lands before the learner is done on a loaded host, where slurmd may take seconds to deliver it.
+const STEPS: u64 = 20_000;
 const EVERY: u64 = 1000;
 const METHODS: [&str; 2] = ["obgd", "adaptive-obgd"];
 
