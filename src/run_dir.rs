@@ -312,10 +312,14 @@ impl WorldRecord {
             .with_context(|| format!("writing {}", path.display()))
     }
 
-    /// `<dir>/world.json`: none if there is none; an error naming the file if it does not parse.
+    /// `<dir>/world.json`: none if there is none; an error naming the file if it cannot be read or parsed.
     pub fn read(dir: &Path) -> anyhow::Result<Option<Self>> {
         let path = dir.join(Self::FILE);
-        let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+        let text = match std::fs::read_to_string(&path) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        };
         serde_json::from_str(&text).map(Some).with_context(|| format!("{}: unreadable world record", path.display()))
     }
 }
