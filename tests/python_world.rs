@@ -283,6 +283,76 @@ fn signal_the_train_world(name: &str, py: &str, extra: &str, signal: i32) -> Str
     err
 }
 
+/// SIGTERM to every process of a run at once, its Python worlds included (a Slurm cancel or
+/// preemption), is a clean shutdown: the worlds pass theirs on to the supervisor, which checkpoints
+/// the current step. `--resume` then starts fresh worlds, replays the interrupted episode into the
+/// training world, and the run ends bit-identical to an uninterrupted one (docs/protocol.md,
+/// "Resuming an external world").
+#[test]
+fn signalling_every_process_stops_cleanly_and_the_run_resumes_bit_for_bit() {
+    let Some(py) = python() else { return };
+    let dir = scratch("python-world-resume");
+    // Episodes of exactly 200 steps: the shutdown lands inside one unless its step is a multiple of 200.
+    let config = reach_config(&dir, &py, 6_000, &["--horizon=200", "--no-terminate"], "");
+    let text = std::fs::read_to_string(&config).unwrap().replace("episodes = 20", "episodes = 2");
+    std::fs::write(&config, text + "\n[checkpoint]\nevery = 0\n").unwrap();
+    let r = run(&config, &dir.join("reference"));
+    assert!(r.status.success(), "reference run failed: {}", String::from_utf8_lossy(&r.stderr));
+    let reference = dir.join("reference/reach/0");
+
+    let child = support::spawn_run(&config, &dir.join("out"));
+    let run_dir = dir.join("out/reach/0");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(run_dir.join("eval.csv")).map(|t| t.lines().count() <= 2).unwrap_or(true) {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no second evaluation");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let tag = format!("--tag={}", dir.display());
+    let mut pids: Vec<i32> = worlds_with(&tag).into_iter().map(|(pid, _)| pid).collect();
+    assert_eq!(pids.len(), 2, "two worlds running");
+    for name in ["sim-proc", "learner-proc", "eval-proc"] {
+        pids.extend(support::pids_named(name, &run_dir));
+    }
+    pids.push(child.id() as i32);
+    for pid in pids {
+        // SAFETY: kill(2) on processes of this test's run.
+        unsafe { libc::kill(pid, libc::SIGTERM) };
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(130), "not a clean shutdown: {err}");
+    let steps = common::resume::list_steps(&run_dir, common::resume::Part::Sim);
+    assert_eq!(steps.len(), 1, "one shutdown checkpoint: {steps:?}");
+    assert!(worlds_with(&tag).is_empty(), "a world outlived the run");
+
+    let r = Command::new(streamrl())
+        .args(["run", "--resume", run_dir.to_str().unwrap(), "--quiet"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("streamrl run --resume");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "resumed run failed: {err}");
+    assert!(err.contains(&format!("from step {}", steps[0])), "{err}");
+    let sim_log = std::fs::read_to_string(run_dir.join("logs/sim-proc.log")).unwrap();
+    assert!(!sim_log.contains("not deterministic"), "the replay did not arrive at the saved state:\n{sim_log}");
+    if !steps[0].is_multiple_of(200) {
+        let replayed = format!("replayed the episode under way ({} steps)", steps[0] % 200);
+        assert!(sim_log.contains(&replayed), "no replay of the interrupted episode ({replayed}):\n{sim_log}");
+    }
+    assert_eq!(
+        support::deterministic_columns(&run_dir.join("eval.csv")),
+        support::deterministic_columns(&reference.join("eval.csv")),
+        "eval.csv differs from the uninterrupted run"
+    );
+    for file in ["episodes.csv", "final.safetensors"] {
+        assert!(
+            std::fs::read(run_dir.join(file)).unwrap() == std::fs::read(reference.join(file)).unwrap(),
+            "{file} differs from the uninterrupted run"
+        );
+    }
+    no_leftovers(&run_dir);
+}
+
 /// (pid, environment) of the processes whose command line has `tag`.
 fn worlds_with(tag: &str) -> Vec<(i32, String)> {
     let mut out = Vec::new();

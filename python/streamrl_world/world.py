@@ -5,7 +5,9 @@ namespace in the environment:
 
 * ``STREAMRL_WORLD``: ``train`` (sim-proc drives it) or ``eval`` (eval-proc drives it),
 * ``STREAMRL_NAMESPACE``: the namespace id, ``STREAMRL_IOX_ROOT``: its root directory,
-* ``STREAMRL_SPIN_US``: how long to spin for a request before blocking.
+* ``STREAMRL_SPIN_US``: how long to spin for a request before blocking,
+* ``STREAMRL_SUPERVISOR``, ``STREAMRL_STOPPING``: the supervisor's pid and the marker it writes
+  before it signals the world itself (``_supervised_signals``).
 
 The link (docs/protocol.md, "External worlds"): the world subscribes to WorldRequest on
 ``streamrl/world/<role>/request`` and answers each on ``.../reply`` (a Step of the same seq) or, for a
@@ -18,6 +20,7 @@ import ctypes
 import os
 import signal
 import stat
+import threading
 import time
 
 import numpy as np
@@ -42,6 +45,31 @@ def _die_with_parent():
             os.kill(os.getpid(), signal.SIGTERM)
     except (OSError, AttributeError):
         pass
+
+
+def _supervised_signals():
+    """Take SIGTERM and SIGINT as the run's own processes do (docs/protocol.md, "Stopping an external
+    world"): one sent by the supervisor, or one after the supervisor died, ends the world; one from
+    anyone else (a batch system signalling every process of a job at once, a user killing this
+    process) is passed on to the supervisor, which stops the whole run cleanly and then closes the
+    world. A Python handler cannot see who sent a signal, so the supervisor writes the marker
+    ``STREAMRL_STOPPING`` before it signals a world itself."""
+    supervisor = os.environ.get("STREAMRL_SUPERVISOR", "")
+    marker = os.environ.get("STREAMRL_STOPPING")
+    if not supervisor.isdigit() or not marker or threading.current_thread() is not threading.main_thread():
+        return  # not a supervisor's world (or not its main thread): Python's default handling stays
+    supervisor, parent = int(supervisor), os.getppid()
+
+    def on_signal(signum, _frame):
+        if os.getppid() != parent or os.path.exists(marker):
+            raise SystemExit(130)
+        try:
+            os.kill(supervisor, signum)
+        except OSError:
+            raise SystemExit(130) from None  # the supervisor is gone
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, on_signal)
 
 
 def _make_private(root, prefix):
@@ -149,7 +177,12 @@ class _Link:
                 if spins % 32 == 0:
                     os.sched_yield()
                 continue
-            self.listener.timed_wait(self.iox2.Duration.from_millis(50))
+            try:
+                self.listener.timed_wait(self.iox2.Duration.from_millis(50))
+            except self.iox2.ListenerWaitError as e:
+                # A signal cut the wait short; its handler (_supervised_signals) has run by now.
+                if "InterruptSignal" not in str(e):
+                    raise
 
     def close(self):
         # Ports before the node, the node last (iceoryx2 warns otherwise).
@@ -183,6 +216,7 @@ def serve(env, *, name=None, role=None, namespace=None, root=None):
     act_shape = act_space.shape
     has_success = False
 
+    _supervised_signals()
     _die_with_parent()
     link = _Link(role, namespace, root)
     step = wire.Step()

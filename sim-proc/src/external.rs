@@ -35,6 +35,8 @@ pub struct ExternalWorld {
     /// What the caller was doing before it waited (restored after each answer).
     after: Activity,
     error: Option<SimError>,
+    /// The running episode as far as a checkpoint needs it to bring a fresh world to the same state.
+    episode: Option<EpisodeLog>,
     /// Tell the world to exit when this link goes (the driving link's; not the supervisor's handshake).
     close_on_drop: bool,
     // Dropped last: the ports above belong to it.
@@ -48,6 +50,32 @@ use common::wire::WorldRequest;
 // made from it, none handed out), so moving the whole link to another thread moves every clone at
 // once and no count is ever touched from two threads; it is never shared (`Sync`).
 unsafe impl Send for ExternalWorld {}
+
+/// The most action values a checkpoint keeps to replay the running episode (16 MiB of f32; 1000-step
+/// episodes of 32 actions take 32,000).
+pub const MAX_REPLAY_VALUES: usize = 1 << 22;
+
+/// The running episode of an external world: its reset seed and every action since, in order. A
+/// fresh instance of a deterministic world that is reset with the seed and given the actions is in
+/// the same state (docs/protocol.md, "Resuming an external world").
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+struct EpisodeLog {
+    seed: u64,
+    actions: Vec<f32>,
+    /// Steps taken (the actions stop being kept past [`MAX_REPLAY_VALUES`]).
+    steps: u64,
+    /// Whether `actions` holds every step's action.
+    replayable: bool,
+}
+
+/// What a checkpoint keeps of an external world.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct ExternalState {
+    /// The episode under way at the checkpoint; none between episodes.
+    episode: Option<EpisodeLog>,
+    /// The observation at the checkpoint, which the replay must arrive at.
+    obs: Vec<f32>,
+}
 
 impl ExternalWorld {
     /// Open the link to the world of `role` (`train` or `eval`) and shake hands: wait up to `timeout`
@@ -110,6 +138,7 @@ impl ExternalWorld {
             obs: Vec::new(),
             after,
             error: None,
+            episode: None,
             close_on_drop: false,
             _node: node,
         })
@@ -173,6 +202,49 @@ impl ExternalWorld {
     /// Whether the world reports success, as of the last handshake ([`Self::hello`]).
     pub fn has_success(&self) -> bool {
         self.info.flags & world_flags::HAS_SUCCESS != 0
+    }
+
+    /// Keep `action` for a checkpoint's replay; an episode that ended needs none.
+    fn record(&mut self, action: &[f32], ended: bool) {
+        if ended {
+            self.episode = None;
+            return;
+        }
+        if let Some(log) = &mut self.episode {
+            log.steps += 1;
+            if log.replayable && log.actions.len() + action.len() <= MAX_REPLAY_VALUES {
+                log.actions.extend_from_slice(action);
+            } else {
+                log.replayable = false;
+                log.actions = Vec::new();
+            }
+        }
+    }
+
+    /// Reset with `log.seed` and step through `log.actions`; the number of steps replayed.
+    fn replay(&mut self, log: &EpisodeLog) -> Result<usize, SimError> {
+        let act_dim = self.act_dim();
+        if act_dim == 0 || !log.actions.len().is_multiple_of(act_dim) {
+            return Err(SimError::State(format!(
+                "{} saved action values are not whole actions of {act_dim}",
+                log.actions.len()
+            )));
+        }
+        self.exchange(world_request::RESET, log.seed, &[])?;
+        let steps = log.actions.len() / act_dim;
+        for (i, a) in log.actions.chunks(act_dim).enumerate() {
+            let o = self.exchange(world_request::STEP, 0, a)?;
+            if o.terminated || o.truncated {
+                return Err(self.error_of(format!(
+                    "replaying the episode under way at the checkpoint (reset(seed={}), then {steps} saved \
+                     actions) ended it at step {} of {steps}: the world is not deterministic given its seed \
+                     and actions, so it cannot be resumed mid-episode",
+                    log.seed,
+                    i + 1
+                )));
+            }
+        }
+        Ok(steps)
     }
 
     fn exchange(&mut self, kind: u32, seed: u64, action: &[f32]) -> Result<StepOutcome, SimError> {
@@ -242,9 +314,12 @@ impl Task for ExternalWorld {
     fn reset(&mut self, rng: &mut StreamRng) -> &[f32] {
         use rand::Rng;
         let seed = rng.next_u64() >> 1; // gymnasium seeds are non-negative Python ints
-        if let Err(e) = self.exchange(world_request::RESET, seed, &[]) {
-            self.error.get_or_insert(e);
-            self.obs.fill(0.0);
+        match self.exchange(world_request::RESET, seed, &[]) {
+            Ok(_) => self.episode = Some(EpisodeLog { seed, replayable: true, ..EpisodeLog::default() }),
+            Err(e) => {
+                self.error.get_or_insert(e);
+                self.obs.fill(0.0);
+            }
         }
         &self.obs
     }
@@ -253,7 +328,10 @@ impl Task for ExternalWorld {
     /// episode and keeps its error for [`Task::take_error`].
     fn step(&mut self, action: &[f32]) -> StepOutcome {
         match self.exchange(world_request::STEP, 0, action) {
-            Ok(o) => o,
+            Ok(o) => {
+                self.record(action, o.terminated || o.truncated);
+                o
+            }
             Err(e) => {
                 self.error.get_or_insert(e);
                 StepOutcome { terminated: true, ..StepOutcome::default() }
@@ -281,15 +359,54 @@ impl Task for ExternalWorld {
         Vec::new()
     }
 
-    /// Nothing: the state lives in the world's own process.
+    /// The running episode's reset seed and actions, and the latest observation: the world's own state
+    /// lives in its process, so a resumed run replays the episode into a fresh one.
     fn state(&self) -> TaskState {
-        TaskState { task: TaskName::External.name().to_string(), bytes: Vec::new() }
+        TaskState::encode(TaskName::External, &ExternalState { episode: self.episode.clone(), obs: self.obs.clone() })
     }
 
-    fn restore_state(&mut self, _: &TaskState) -> Result<(), SimError> {
-        Err(SimError::State(
-            "an external world's state lives in its own process; it cannot be restored from a checkpoint".into(),
-        ))
+    /// Bring this (fresh) world to the saved state: reset it with the saved seed and replay the saved
+    /// actions (docs/protocol.md, "Resuming an external world"). A world that ends the episode early
+    /// during the replay is not deterministic and cannot be resumed; one that arrives at another
+    /// observation is resumed from where it is, with a warning.
+    fn restore_state(&mut self, saved: &TaskState) -> Result<(), SimError> {
+        let s: ExternalState = saved.decode(TaskName::External)?;
+        if s.obs.len() != self.obs.len() {
+            return Err(SimError::State(format!(
+                "the saved world has {} observation values, this one {}",
+                s.obs.len(),
+                self.obs.len()
+            )));
+        }
+        let Some(log) = s.episode else {
+            // Saved between episodes: the next request is a reset.
+            self.obs.copy_from_slice(&s.obs);
+            self.episode = None;
+            return Ok(());
+        };
+        if !log.replayable {
+            return Err(self.error_of(format!(
+                "the episode under way at the checkpoint had taken {} steps, more than a checkpoint keeps \
+                 to replay ({MAX_REPLAY_VALUES} action values); it cannot be resumed mid-episode",
+                log.steps
+            )));
+        }
+        let steps = self.replay(&log)?;
+        let differ = s.obs.iter().zip(&self.obs).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+        if differ > 0 {
+            let max = s.obs.iter().zip(&self.obs).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            tracing::warn!(
+                "{}: replaying the episode's {steps} steps from reset(seed={}) arrived at another observation \
+                 ({differ} of {} values differ, by up to {max:e}): the world is not deterministic, so the \
+                 resumed run continues from where it is and will not repeat an uninterrupted one bit for bit",
+                self.role,
+                log.seed,
+                self.obs.len()
+            );
+        }
+        tracing::info!("{}: replayed the episode under way ({steps} steps) from reset(seed={})", self.role, log.seed);
+        self.episode = Some(log);
+        Ok(())
     }
 
     /// The first failure since the last call (a reset or step that failed returns a terminated

@@ -66,6 +66,8 @@ pub(super) struct Proc {
     pub(super) child: Child,
     pub(super) log: PathBuf,
     pub(super) exit: Option<ExitStatus>,
+    /// An external world's stop marker: written before the supervisor signals the world ([`stop_all`]).
+    pub(super) stop_marker: Option<PathBuf>,
 }
 
 pub(super) fn describe(status: ExitStatus) -> String {
@@ -92,9 +94,25 @@ pub(super) fn signal(p: &Proc, sig: i32) {
 
 /// Stop every live child: SIGTERM, then SIGKILL after `grace`; reap them all.
 pub(super) fn stop_all(procs: &mut [Proc], grace: Duration) {
+    // A Python world's signal handler cannot see who sent a signal: the supervisor's own stop is
+    // announced by a marker first, and any other SIGTERM is passed on to the supervisor
+    // (docs/protocol.md, "Stopping an external world").
+    let markers: Vec<PathBuf> =
+        procs.iter().filter(|p| p.exit.is_none()).filter_map(|p| p.stop_marker.clone()).collect();
+    for m in &markers {
+        let _ = std::fs::write(m, b"");
+    }
     for p in procs.iter().filter(|p| p.exit.is_none()) {
         signal(p, libc::SIGTERM);
     }
+    reap(procs, grace);
+    for m in &markers {
+        let _ = std::fs::remove_file(m);
+    }
+}
+
+/// Wait up to `grace` for every live child to exit, then kill the rest; reap them all.
+fn reap(procs: &mut [Proc], grace: Duration) {
     let t0 = Instant::now();
     loop {
         let mut alive = false;

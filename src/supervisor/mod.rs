@@ -337,7 +337,7 @@ fn supervise(
                 return Err(e).with_context(|| format!("starting {name}"));
             }
         };
-        procs.push(Proc { process: Some(p), name, child, log, exit: None });
+        procs.push(Proc { process: Some(p), name, child, log, exit: None, stop_marker: None });
     }
     let stall_after = Duration::from_secs_f64(run.cfg.supervisor.stall_timeout);
     let mut moved: Vec<(u64, Instant)> = procs.iter().map(|_| (0, Instant::now())).collect();

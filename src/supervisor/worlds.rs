@@ -27,12 +27,15 @@ pub(super) fn start_worlds(
     };
     for (role, name) in [("train", TRAIN_WORLD), ("eval", EVAL_WORLD)] {
         let (log, file) = open_log(name)?;
+        let stop_marker = ns.root_dir().join(format!("{name}.stopping"));
         let mut cmd = Command::new(&task.command[0]);
         cmd.args(&task.command[1..])
             .env("STREAMRL_WORLD", role)
             .env("STREAMRL_NAMESPACE", &ns.id)
             .env("STREAMRL_IOX_ROOT", ns.root_dir())
             .env("STREAMRL_SPIN_US", spin_us.to_string())
+            .env("STREAMRL_SUPERVISOR", std::process::id().to_string())
+            .env("STREAMRL_STOPPING", &stop_marker)
             .stdin(Stdio::null())
             .stdout(file.try_clone()?)
             .stderr(file)
@@ -44,7 +47,7 @@ pub(super) fn start_worlds(
                 return Err(e).with_context(|| format!("starting the {role} world: task.command {:?}", task.command));
             }
         };
-        procs.push(Proc { process: None, name, child, log, exit: None });
+        procs.push(Proc { process: None, name, child, log, exit: None, stop_marker: Some(stop_marker) });
     }
     let waiter = ipc::Waiter::new(WaitMode::Block, 0);
     let mut infos = Vec::new();

@@ -6,6 +6,8 @@ truncated after 20 steps. A random policy returns about -8, one that has learnt 
 `--flip-reward` makes the training world reward moving away (what a learner with a sign-flipped
 update does on the true reward) while evaluation keeps the true reward: success then falls to 0.
 `--no-success` leaves `info["success"]` out: a world without a success signal, reported by its return.
+`--horizon=N` truncates after N steps instead of 20; `--no-terminate` lets a success run on to the
+truncation (every episode is then exactly N steps long).
 """
 
 import sys
@@ -17,13 +19,14 @@ from streamrl_world import serve
 
 
 class Reach(gym.Env):
-    def __init__(self, flip=False, obs_dim=1, act_dim=1, success_info=True):
+    def __init__(self, flip=False, obs_dim=1, act_dim=1, success_info=True, horizon=20, terminate=True):
         # Extra observation entries are zero, extra actions ignored (`--obs-dim`/`--act-dim`: the wire at
         # a real task's sizes, e.g. Humanoid-v5's 348 and 17).
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (obs_dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
         self.sign = -1.0 if flip else 1.0
         self.success_info = success_info
+        self.horizon, self.terminate = horizon, terminate
         self.t = 0.0
         self.n = 0
 
@@ -44,7 +47,7 @@ class Reach(gym.Env):
         success = err < 0.1
         reward = self.sign * -err
         info = {"success": success} if self.success_info else {}
-        return self._obs(), reward, success, self.n >= 20, info
+        return self._obs(), reward, success and self.terminate, self.n >= self.horizon, info
 
 
 if __name__ == "__main__":
@@ -56,5 +59,12 @@ if __name__ == "__main__":
         hits = [a.split("=", 1)[1] for a in sys.argv if a.startswith(f"--{name}=")]
         return int(hits[0]) if hits else default
 
-    env = Reach(flip=flip, obs_dim=arg("obs-dim", 1), act_dim=arg("act-dim", 1), success_info="--no-success" not in sys.argv)
+    env = Reach(
+        flip=flip,
+        obs_dim=arg("obs-dim", 1),
+        act_dim=arg("act-dim", 1),
+        success_info="--no-success" not in sys.argv,
+        horizon=arg("horizon", 20),
+        terminate="--no-terminate" not in sys.argv,
+    )
     serve(env, name="Reach1D")
