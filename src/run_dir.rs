@@ -31,6 +31,14 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
         bail!("learner.pretrained: {} is a directory, expected a safetensors checkpoint file", path.display());
     }
     let (obs, act) = cfg.task.dims();
+    let external = cfg.task.name == common::config::TaskName::External;
+    if external && (obs == 0 || act == 0) {
+        bail!(
+            "learner.pretrained: an external world's sizes are known only at its handshake, after this check; \
+             set task.obs_dim and task.act_dim to the sizes of {}",
+            path.display()
+        );
+    }
     let arch = cfg.arch(obs, act);
     let ck = nn::load_checkpoint(path, &arch).map_err(|e| {
         anyhow::anyhow!(
@@ -47,9 +55,12 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
             if arch.activation == nn::Activation::Tanh { "" } else { ", leaky ReLU (learner.activation)" },
         )
     })?;
+    // Our own worlds change between versions, which makes their checkpoints stale; an external world
+    // is whatever the user runs (another simulator, a robot), where a checkpoint of ours is deployed.
     let world = sim_proc::tasks::world_version(cfg.task.name);
     if let Some(trained) = ck.metadata.get("streamrl.world")
         && *trained != world
+        && !external
     {
         bail!(
             "learner.pretrained: {} was trained in world {trained}, but this build simulates {world}; \
