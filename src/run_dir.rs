@@ -35,7 +35,7 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
     let ck = nn::load_checkpoint(path, &arch).map_err(|e| {
         anyhow::anyhow!(
             "learner.pretrained: {e}\n  this config's networks: {obs} observations ({}) → {} × {} hidden units \
-             (learner.hidden_layers × learner.hidden){}{} → {act} actions",
+             (learner.hidden_layers × learner.hidden){}{} → {act} actions{}",
             cfg.task.name.name(),
             arch.hidden_layers,
             arch.hidden,
@@ -45,6 +45,10 @@ pub fn check_pretrained(cfg: &RunConfig) -> anyhow::Result<()> {
                 nn::LayerNorm::Plain => " with LayerNorm without gain and shift (learner.layer_norm)",
             },
             if arch.activation == nn::Activation::Tanh { "" } else { ", leaky ReLU (learner.activation)" },
+            match arch.policy_head {
+                nn::PolicyHead::LogStd => "",
+                nn::PolicyHead::Softplus => ", σ from a softplus head (learner.policy_head)",
+            },
         )
     })?;
     let world = sim_proc::tasks::world_version(cfg.task.name);

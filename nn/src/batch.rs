@@ -121,7 +121,10 @@ pub fn forward_batch<'a>(
     acts.input.extend_from_slice(x);
     acts.hidden.resize_with(hl, Vec::new);
     // Batch PPO runs the paper's networks only (config validation refuses the other shapes).
-    assert!(arch.is_paper_shape(), "batched passes are for tanh networks with affine or no LayerNorm");
+    assert!(
+        arch.is_paper_shape(),
+        "batched passes are for tanh networks with affine or no LayerNorm and the log-std head"
+    );
     let ln = arch.layer_norm.is_on();
     acts.normed.resize_with(if ln { hl } else { 0 }, Vec::new);
     acts.rstd.resize_with(if ln { hl } else { 0 }, Vec::new);

@@ -9,8 +9,12 @@
 //!   `actor_mean.` prefix (`fc1.weight`, …, `ln1.weight`, …, `actor_logstd`); no critic. Used when no
 //!   name in the file starts with `actor_mean.`.
 //!
-//! `actor_logstd` may also be stored flat as `[act]`. Anything else — a missing or extra tensor, another
-//! shape or dtype — is an error naming the file and the tensor.
+//! `actor_logstd` may also be stored flat as `[act]`. An actor with the softplus policy head
+//! (docs/algorithms/stream-ac.md (S13)) has, instead of `actor_logstd`, its σ layer
+//! `actor_std.weight` `[act, H]` and `actor_std.bias` `[act]` beside the mean's head
+//! (`actor_mean.fc{L+1}.*`, the last `fc`). Anything else — a missing or extra tensor, another shape or
+//! dtype — is an error naming the file and the tensor; a file whose actor has the other head is refused
+//! naming both heads.
 //!
 //! The shape options that leave the tensors as they are (docs/algorithms/stream-ac.md (S11), (S12)) are
 //! recorded in the metadata, `streamrl.activation` and `streamrl.layer_norm`, each written only when it
@@ -26,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, View};
 
-use super::arch::{Activation, Arch, LayerNorm, TensorRole, TensorSpec};
+use super::arch::{Activation, Arch, LayerNorm, PolicyHead, TensorRole, TensorSpec};
 
 /// Metadata key of the activation (written only when it is not tanh).
 pub const ACTIVATION_KEY: &str = "streamrl.activation";
@@ -101,7 +105,7 @@ pub enum NnError {
     ArchOption {
         /// File.
         path: PathBuf,
-        /// The option, `activation` or `layer_norm`.
+        /// The option, `activation`, `layer_norm` or `policy_head`.
         field: &'static str,
         /// The run's value.
         expected: &'static str,
@@ -300,6 +304,33 @@ fn check_shape_options(path: &Path, arch: &Arch, metadata: &BTreeMap<String, Str
     Ok(())
 }
 
+/// The policy head of the actor in a file with tensors `names`: told by its tensors (the softplus
+/// head's σ layer, or `actor_logstd`); none if it has neither, which the tensor checks then report.
+fn file_policy_head(names: &[String]) -> Option<PolicyHead> {
+    let has = |n: &str| names.iter().any(|m| m == n);
+    if has("actor_std.weight") || has("actor_std.bias") {
+        Some(PolicyHead::Softplus)
+    } else if has("actor_logstd") {
+        Some(PolicyHead::LogStd)
+    } else {
+        None
+    }
+}
+
+/// Refuse a file whose actor has another policy head than `arch`'s (before the tensor checks, whose
+/// message would only name a missing `actor_logstd` or an unexpected `actor_std.weight`).
+fn check_policy_head(path: &Path, arch: &Arch, names: &[String]) -> Result<(), NnError> {
+    match file_policy_head(names) {
+        Some(found) if found != arch.policy_head => Err(NnError::ArchOption {
+            path: path.to_path_buf(),
+            field: "policy_head",
+            expected: arch.policy_head.name(),
+            found: found.name().to_string(),
+        }),
+        _ => Ok(()),
+    }
+}
+
 fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), NnError> {
     if expected == found { Ok(()) } else { Err(NnError::Length { what, expected, found }) }
 }
@@ -312,6 +343,7 @@ pub fn load_checkpoint(path: &Path, arch: &Arch) -> Result<Checkpoint, NnError> 
     check_shape_options(path, arch, &metadata)?;
 
     let names: Vec<String> = st.names().into_iter().map(str::to_string).collect();
+    check_policy_head(path, arch, &names)?;
     let prefixed = names.iter().any(|n| n.starts_with("actor_mean."));
     let actor_name = |t: &TensorSpec| -> String {
         if prefixed || t.role == TensorRole::LogStd {
@@ -486,6 +518,38 @@ mod tests {
         let e = load_checkpoint(&path, &tanh_plain).unwrap_err().to_string();
         assert!(e.contains("layer_norm = \"none or affine\"") && e.contains("\"plain\""), "{e}");
         assert!(load_checkpoint(&path, &paper).unwrap().metadata.keys().all(|k| !k.starts_with("streamrl.")));
+    }
+
+    #[test]
+    fn a_softplus_actor_round_trips_and_the_other_head_is_refused() {
+        use crate::{Activation, LayerNorm, PolicyHead};
+        let log_std = Arch { activation: Activation::LeakyRelu, ..Arch::mlp(18, 6, 16, 2, LayerNorm::Plain) };
+        let softplus = Arch { policy_head: PolicyHead::Softplus, ..log_std };
+        let actor = init_actor(&softplus, 0.9, -0.5, &mut rng_for(1, Role::Init, 0));
+        let critic = init_critic(&softplus, 0.9, &mut rng_for(1, Role::Init, 1));
+        let path = tmp("softplus.safetensors");
+        save_checkpoint(&path, &softplus, &actor, Some(&critic), &BTreeMap::new()).unwrap();
+        let c = load_checkpoint(&path, &softplus).unwrap();
+        assert_eq!((c.actor, c.critic), (actor, Some(critic)));
+        let (tensors, _) = load_tensors(&path).unwrap();
+        assert_eq!(tensors["actor_std.weight"].len(), 6 * 16);
+        assert!(tensors.contains_key("actor_mean.fc3.bias") && !tensors.contains_key("actor_logstd"));
+        let e = load_checkpoint(&path, &log_std).unwrap_err().to_string();
+        assert!(
+            e.contains("softplus.safetensors")
+                && e.contains("policy_head = \"softplus\"")
+                && e.contains("\"log-std\"")
+                && e.contains("learner.policy_head"),
+            "{e}"
+        );
+        let other = tmp("log-std.safetensors");
+        let actor = init_actor(&log_std, 0.9, -0.5, &mut rng_for(1, Role::Init, 0));
+        save_checkpoint(&other, &log_std, &actor, None, &BTreeMap::new()).unwrap();
+        let e = load_checkpoint(&other, &softplus).unwrap_err().to_string();
+        assert!(
+            e.contains("log-std.safetensors") && e.contains("policy_head = \"log-std\"") && e.contains("\"softplus\""),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! Fresh network initialisation (docs/algorithms/stream-ac.md (S4), (S1)–(S3)): sparse init of every linear weight,
-//! zero biases, LayerNorm gain 1 / shift 0, `actor_logstd` constant.
+//! zero biases, LayerNorm gain 1 / shift 0, `actor_logstd` constant. The softplus head's σ layer
+//! (S13) is a linear layer like the others: sparse weight, zero bias.
 
 use rand::RngExt;
 
@@ -44,8 +45,8 @@ fn init(arch: &Arch, net: Net, sparsity: f32, log_std_init: f32, rng: &mut Strea
     for t in &tensors {
         let s = &mut p[t.range()];
         match t.role {
-            TensorRole::Weight { .. } => sparse_init(s, t.shape[0], t.shape[1], sparsity, rng),
-            TensorRole::Bias { .. } | TensorRole::LnBias { .. } => s.fill(0.0),
+            TensorRole::Weight { .. } | TensorRole::StdWeight => sparse_init(s, t.shape[0], t.shape[1], sparsity, rng),
+            TensorRole::Bias { .. } | TensorRole::LnBias { .. } | TensorRole::StdBias => s.fill(0.0),
             TensorRole::LnWeight { .. } => s.fill(1.0),
             TensorRole::LogStd => s.fill(log_std_init),
         }
@@ -53,8 +54,9 @@ fn init(arch: &Arch, net: Net, sparsity: f32, log_std_init: f32, rng: &mut Strea
     p
 }
 
-/// A fresh actor (MLP mean + `actor_logstd`) in [`Arch::actor_tensors`] layout; layers are drawn in
-/// order fc1, fc2, … from `rng`.
+/// A fresh actor (MLP mean + `actor_logstd`, or + the σ layer) in [`Arch::actor_tensors`] layout;
+/// weights are drawn in tensor order fc1, fc2, …, the mean's head, σ's from `rng` (the order in which
+/// streaming-drl's `Actor` initialises its layers).
 pub fn init_actor(arch: &Arch, sparsity: f32, log_std_init: f32, rng: &mut StreamRng) -> Vec<f32> {
     init(arch, Net::Actor, sparsity, log_std_init, rng)
 }
@@ -77,7 +79,7 @@ mod tests {
         for t in arch.actor_tensors() {
             let s = &p[t.range()];
             match t.role {
-                TensorRole::Weight { .. } => {
+                TensorRole::Weight { .. } | TensorRole::StdWeight => {
                     let fan_in = t.shape[1];
                     let bound = (1.0 / fan_in as f32).sqrt();
                     let zeros = (0.9f64 * fan_in as f64).ceil() as usize;
@@ -95,5 +97,28 @@ mod tests {
         }
         let again = init_actor(&arch, 0.9, -0.5, &mut rng_for(3, Role::Init, 0));
         assert_eq!(p, again);
+    }
+
+    #[test]
+    fn the_softplus_heads_std_layer_is_sparse_like_the_mean_layer() {
+        use crate::{Activation, LayerNorm, PolicyHead};
+        let arch = Arch {
+            activation: Activation::LeakyRelu,
+            policy_head: PolicyHead::Softplus,
+            ..Arch::mlp(18, 6, 128, 2, LayerNorm::Plain)
+        };
+        let p = init_actor(&arch, 0.9, -0.5, &mut rng_for(3, Role::Init, 0));
+        let tensors = arch.actor_tensors();
+        let [mean_w, std_w, mean_b, std_b] = &tensors[tensors.len() - 4..] else { unreachable!() };
+        assert_eq!(std_w.role, TensorRole::StdWeight);
+        for w in [mean_w, std_w] {
+            let zeros = (0.9f64 * 128.0).ceil() as usize;
+            for row in p[w.range()].chunks_exact(128) {
+                let z = row.iter().filter(|v| **v == 0.0).count();
+                assert!(z == zeros || z == zeros + 1, "{}: {z} zeros", w.name);
+            }
+        }
+        assert_ne!(p[mean_w.range()], p[std_w.range()]);
+        assert!(p[mean_b.range()].iter().chain(&p[std_b.range()]).all(|v| *v == 0.0));
     }
 }

@@ -4,7 +4,7 @@
 //! * [`arch`]: sizes and the flat parameter layout (PyTorch names and order).
 //! * [`mlp`]: per-layer views, activations, forward pass, reference backward pass.
 //! * [`kernels`]: the vectorised single-sample kernels, one compiled version per [`Isa`].
-//! * [`policy`]: Gaussian head, [`PolicyEval`] for frozen weights, [`sample_gaussian`].
+//! * [`policy`]: Gaussian head (log-std or softplus, [`Gaussian`]), [`PolicyEval`] for frozen weights.
 //! * [`init`]: sparse init (docs/algorithms/stream-ac.md (S4)).
 //! * [`checkpoint`]: safetensors load/save.
 //! * [`rng`]: the seeded random streams every draw of a run comes from.
@@ -23,9 +23,11 @@ pub mod progress;
 pub mod rng;
 pub mod simd;
 
-pub use arch::{Activation, Arch, LEAKY_RELU_SLOPE, LN_EPS, LayerNorm, Net, TensorRole, TensorSpec};
+pub use arch::{Activation, Arch, LEAKY_RELU_SLOPE, LN_EPS, LayerNorm, Net, PolicyHead, TensorRole, TensorSpec};
 pub use checkpoint::{Checkpoint, NnError, load_checkpoint, load_tensors, save_checkpoint, save_tensors};
 pub use init::{init_actor, init_critic, sparse_init};
 pub use mlp::{Activations, LayerLayout, Layout};
-pub use policy::{PolicyEval, entropy, log_prob, log_prob_grad, log_std_of, sample_gaussian};
+pub use policy::{
+    Gaussian, PolicyEval, Scale, entropy, log_prob, log_prob_grad, log_std_of, sample_gaussian, sigmoid, softplus,
+};
 pub use simd::{FlushDenormals, Isa};

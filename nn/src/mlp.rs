@@ -68,11 +68,12 @@ impl Layout {
                     (Some(w), Some(b)) => Some((w, b)),
                     _ => None,
                 };
+                let (weight, bias) = arch.linear_ranges(net, layer);
                 LayerLayout {
                     fan_in,
                     fan_out,
-                    weight: find(TensorRole::Weight { layer }).expect("arch has every weight"),
-                    bias: find(TensorRole::Bias { layer }).expect("arch has every bias"),
+                    weight,
+                    bias,
                     ln,
                     plain_ln: arch.layer_norm == LayerNorm::Plain && layer < arch.hidden_layers,
                     activation: arch.activation,
@@ -118,7 +119,7 @@ impl Layout {
         self.layers.len() - 1
     }
 
-    /// Output width of the head (act_dim or 1).
+    /// Output width of the head (act_dim, 2·act_dim for the softplus actor, or 1).
     pub fn out_dim(&self) -> usize {
         self.layers.last().map_or(0, |l| l.fan_out)
     }
@@ -135,7 +136,7 @@ pub struct Activations {
     pub normed: Vec<f32>,
     /// LayerNorm `1/sqrt(var + eps)` per hidden layer (empty without LN).
     pub rstd: Vec<f32>,
-    /// Head output (action mean or value).
+    /// Head output (action mean, `[μ ; p]` of the softplus actor (S13), or value).
     pub out: Vec<f32>,
     width: usize,
 }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Method, PpoConfig, PpoSettings};
 use nn::simd::Isa;
-use nn::{Activation, LayerNorm};
+use nn::{Activation, LayerNorm, PolicyHead};
 
 /// Method and hyperparameters. Options left unset take the method's paper default in
 /// [`super::RunConfig::resolve`]; the resolved file saved in the run directory has every value filled in.
@@ -35,6 +35,12 @@ pub struct LearnerConfig {
     /// (S12)). Unset, it follows the method ([`Self::layer_norm`]) and stays out of the saved config.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layer_norm: Option<LayerNorm>,
+    /// Where the actor's σ comes from: `log-std` (a trained vector, the paper's, the default) or
+    /// `softplus` (a second linear head on the trunk, the streaming-drl networks;
+    /// docs/algorithms/stream-ac.md (S13)). Left out of the saved config at its default, so that
+    /// configs from before the option read and save as they did.
+    #[serde(default, skip_serializing_if = "is_log_std")]
+    pub policy_head: PolicyHead,
     /// Step size α (ObGD family 1.0, Adam 3e-8: [`Method::defaults`]).
     #[serde(default)]
     pub lr: Option<f32>,
@@ -59,7 +65,8 @@ pub struct LearnerConfig {
     /// AdaptiveObGD eps (inside the sqrt).
     #[serde(default = "d_eps")]
     pub eps: f32,
-    /// Initial log-std of a fresh actor.
+    /// Initial log-std of a fresh actor (the log-std head; the softplus head's σ starts from its
+    /// sparse-initialised layer).
     #[serde(default = "d_log_std_init")]
     pub log_std_init: f32,
     /// Sparse-init sparsity of a fresh network.
@@ -99,6 +106,10 @@ pub struct LearnerConfig {
 
 fn is_tanh(a: &Activation) -> bool {
     *a == Activation::Tanh
+}
+
+fn is_log_std(h: &PolicyHead) -> bool {
+    *h == PolicyHead::LogStd
 }
 
 // Defaults of the method-independent fields; the network's are shared with `streamrl pretrain`.

@@ -185,6 +185,7 @@ impl RunConfig {
             hidden_layers: self.learner.hidden_layers,
             layer_norm: self.learner.layer_norm(),
             activation: self.learner.activation,
+            policy_head: self.learner.policy_head,
         }
     }
 }
@@ -211,6 +212,28 @@ method = "adaptive-obgd"
         assert_eq!(c.task.max_episode_steps(), 200);
         let again = RunConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap();
         assert_eq!(c, again);
+    }
+
+    #[test]
+    fn the_policy_head_is_saved_only_when_it_is_softplus() {
+        let c = RunConfig::from_toml(MIN, Path::new("min.toml")).unwrap();
+        assert_eq!(c.learner.policy_head, nn::PolicyHead::LogStd);
+        assert!(!c.to_toml().contains("policy_head"), "{}", c.to_toml());
+        let text = MIN.replace("adaptive-obgd\"", "obgd\"\npolicy_head = \"softplus\"");
+        let c = RunConfig::from_toml(&text, Path::new("s.toml")).unwrap();
+        assert_eq!(c.arch(18, 6).policy_head, nn::PolicyHead::Softplus);
+        assert!(c.to_toml().contains("policy_head = \"softplus\""));
+        assert_eq!(RunConfig::from_toml(&c.to_toml(), Path::new("resolved.toml")).unwrap(), c);
+        for method in ["ppo", "adaptive-obgd+cbp"] {
+            let text = MIN.replace("adaptive-obgd\"", &format!("{method}\"\npolicy_head = \"softplus\""));
+            let e = RunConfig::from_toml(&text, Path::new("p.toml")).unwrap_err().to_string();
+            assert!(e.contains("p.toml") && e.contains("learner.policy_head") && e.contains(method), "{e}");
+        }
+        let e =
+            RunConfig::from_toml(&MIN.replace("adaptive-obgd\"", "obgd\"\npolicy_head = \"exp\""), Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+        assert!(e.contains("policy_head") && e.contains("softplus"), "{e}");
     }
 
     #[test]

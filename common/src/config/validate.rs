@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use nn::{Activation, LayerNorm};
+use nn::{Activation, LayerNorm, PolicyHead};
 
 use super::{
     CheckpointConfig, ConfigError, EvalConfig, LearnerConfig, Method, Perturbation, PipelineConfig, PretrainConfig,
@@ -215,8 +215,8 @@ fn validate_learner(l: &LearnerConfig, c: &Checks) -> Result<(), ConfigError> {
     validate_network_shape(l, c)
 }
 
-/// `learner.activation` and `learner.layer_norm` (docs/algorithms/stream-ac.md (S11), (S12)): what the
-/// method's networks can have.
+/// `learner.activation`, `learner.layer_norm` and `learner.policy_head` (docs/algorithms/stream-ac.md
+/// (S11), (S12), (S13)): what the method's networks can have.
 fn validate_network_shape(l: &LearnerConfig, c: &Checks) -> Result<(), ConfigError> {
     let m = l.method;
     if m.layer_norm() && l.layer_norm() == LayerNorm::None {
@@ -247,6 +247,14 @@ fn validate_network_shape(l: &LearnerConfig, c: &Checks) -> Result<(), ConfigErr
                 "learner.method = \"{}\" has no LayerNorm without gain and shift; use \"none\" or \"affine\"",
                 m.name()
             ),
+        ));
+    }
+    // The same for the softplus head: batch PPO's passes, its ratio and entropy, and CBP's utilities
+    // of the last hidden layer are written for the log-std head.
+    if paper_only && l.policy_head != PolicyHead::LogStd {
+        return Err(c.invalid(
+            "learner.policy_head",
+            format!("learner.method = \"{}\" runs the log-std head only, got \"{}\"", m.name(), l.policy_head.name()),
         ));
     }
     Ok(())
