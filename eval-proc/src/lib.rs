@@ -14,7 +14,7 @@ use common::config::{EvalActions, EvalConfig, RunConfig, ScenarioConfig, TaskCon
 use common::wire::{EvalReport, PROTOCOL_VERSION, WireError, snapshot_len};
 use nn::rng::{Role, rng_for};
 use nn::simd::Isa;
-use nn::{Arch, PolicyEval, log_std_of, sample_gaussian};
+use nn::{Arch, PolicyEval};
 use sim_proc::{Env, SimError};
 
 /// Evaluation failures.
@@ -53,7 +53,6 @@ pub struct Evaluator {
     cfg: EvalConfig,
     seed: u64,
     normalize_obs: bool,
-    mean: Vec<f32>,
     action: Vec<f32>,
     obs_in: Vec<f32>,
 }
@@ -112,7 +111,6 @@ impl Evaluator {
         }
         Ok(Self {
             policy: PolicyEval::new(arch, isa)?,
-            mean: vec![0.0; arch.act_dim],
             action: vec![0.0; arch.act_dim],
             obs_in: vec![0.0; arch.obs_dim],
             normalize_obs,
@@ -153,7 +151,6 @@ impl Evaluator {
         // Same episodes at every evaluation (the paper re-seeds each one, docs/experiment.md, "Evaluation").
         let mut world_rng = rng_for(self.seed, Role::Eval, 0);
         let mut action_rng = rng_for(self.seed, Role::Eval, 1);
-        let log_std = log_std_of(&self.arch, params).to_vec();
         let (mut successes, mut ret_sum, mut len_sum) = (0u32, 0.0f64, 0u64);
         for _ in 0..self.cfg.episodes {
             self.env.set_stream_step(world_step);
@@ -171,12 +168,10 @@ impl Evaluator {
                 } else {
                     &obs
                 };
-                self.mean.copy_from_slice(self.policy.mean(params, input));
+                // Either policy head (docs/algorithms/stream-ac.md (S2), (S13)), sampled as the learner samples.
                 match self.cfg.actions {
-                    EvalActions::Stochastic => {
-                        sample_gaussian(&self.mean, &log_std, &mut action_rng, &mut self.action);
-                    }
-                    EvalActions::Mean => self.action.copy_from_slice(&self.mean),
+                    EvalActions::Stochastic => self.policy.sample(params, input, &mut action_rng, &mut self.action),
+                    EvalActions::Mean => self.action.copy_from_slice(self.policy.mean(params, input)),
                 }
                 common::liveness::beat();
                 let o = self.env.step(&self.action);

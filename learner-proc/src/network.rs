@@ -14,7 +14,7 @@
 
 use nn::kernels::{NoApply, activation_backward, layer_norm_backward, layer_norm_plain_backward};
 use nn::mlp::forward_k;
-use nn::{Activations, Isa, Layout};
+use nn::{Activations, Gaussian, Isa, Layout};
 use serde::{Deserialize, Serialize};
 
 use crate::cbp::Cbp;
@@ -521,10 +521,10 @@ impl Network {
         norm2
     }
 
-    /// (action mean, log-std) of the actor's forward pass in `slot`.
-    pub fn head(&self, slot: usize) -> (&[f32], &[f32]) {
-        let r = self.layout.log_std.clone().expect("the actor has a log-std");
-        (&self.slots[slot].acts.out, &self.state.params[r])
+    /// The policy of the actor's forward pass in `slot` (its mean, and its log-std or its softplus
+    /// head's `p`, docs/algorithms/stream-ac.md (S2), (S13)).
+    pub fn head(&self, slot: usize) -> Gaussian<'_> {
+        Gaussian::of(&self.layout, &self.slots[slot].acts.out, &self.state.params)
     }
 
     /// CBP's forward hook for the pass in `slot` (no-op without CBP).

@@ -59,6 +59,14 @@ impl PpoStream {
         if !cfg.method.is_ppo() {
             return Err(LearnerError::Arch(format!("method {} is not batch PPO", cfg.method.name())));
         }
+        if !arch.is_paper_shape() {
+            // Config validation refuses these; batch PPO's passes (nn::batch) are the paper's only.
+            return Err(LearnerError::Arch(
+                "batch PPO runs tanh networks with affine or no LayerNorm and the log-std head only \
+                 (learner.activation, learner.layer_norm, learner.policy_head)"
+                    .into(),
+            ));
+        }
         let (actor, critic) = initial_weights(cfg, &arch, seed)?;
         let ppo_cfg = cfg.ppo_config();
         let rollout = Rollout::new(1, ppo_cfg.num_steps, arch.obs_dim, arch.act_dim);

@@ -7,8 +7,8 @@
 //! Nothing here is fast or clever: every step is applied when it is computed, every gradient is
 //! stored whole, tanh is `f64::tanh`. Read it in the order of one update:
 //! 1. [`network`]: the layout, the forward and the backward pass (S1), LayerNorm (L1)–(L4);
-//! 2. [`policy`]: sampling and log π (S2), (S3), the TD error (S5), the gradients (S6), (S7),
-//!    (A2), (A3);
+//! 2. [`policy`]: the policy head (S2), (S13), sampling and log π (S2), (S3), the TD error (S5),
+//!    the gradients (S6), (S7), (A2), (A3);
 //! 3. [`normalize`]: the optional input and reward scaling (S9), (S10);
 //! 4. [`optim`]: traces, bounds and steps (O1)–(O10), Adam's clip and step (A4)–(A6);
 //! 5. [`cbp`]: continual backprop (C1)–(C5);
@@ -39,7 +39,9 @@ use optim::{
     accumulate_log_std_grad, adam_step, adaptive_obgd_step, clip_gradient, effective_step_size, normalised_trace_norm,
     obgd_step, reset_trace, second_moment_update, trace_norm, trace_update,
 };
-use policy::{actor_gradient, actor_loss_gradient, critic_gradient, critic_loss_gradient, sample_action, td_error};
+use policy::{
+    Policy, actor_gradient, actor_loss_gradient, critic_gradient, critic_loss_gradient, policy, sample_action, td_error,
+};
 
 // The learner (S8): one network's optimizer state and update, then the update of
 // docs/algorithms/stream-ac.md, "Update order, as implemented".
@@ -61,7 +63,7 @@ pub struct RefNet {
     pub t: u64,
     /// κ of this network's optimizer (κ_policy or κ_value).
     pub kappa: f64,
-    /// (A5) The log-std gradient the last Adam step left, after its clip (actor only).
+    /// (A5) The log-std gradient the last Adam step left, after its clip (the log-std actor only).
     pub log_std_grad: Vec<f64>,
     /// CBP (`adaptive-obgd+cbp`).
     pub cbp: Option<CbpState>,
@@ -125,7 +127,7 @@ pub struct RefConfig {
 pub struct ReferenceLearner {
     /// Hyper-parameters.
     pub cfg: RefConfig,
-    /// The actor (μ and ℓ).
+    /// The actor (μ and ℓ, or μ and p).
     pub actor: RefNet,
     /// The critic V.
     pub critic: RefNet,
@@ -173,7 +175,7 @@ pub fn adam_update(net: &mut RefNet, mut g: Vec<f64>, cfg: &RefConfig) -> RefNet
     let (b1, b2, eps, clip) = cfg.adam;
     let norm = clip_gradient(&mut g, clip); // (A4)
     if let Some(ls) = net.index.log_std {
-        let n = net.index.out_dim;
+        let n = net.index.act_dim;
         net.log_std_grad.copy_from_slice(&g[ls..ls + n]); // (A5): what this step leaves
     }
     net.t += 1;
@@ -253,22 +255,17 @@ impl ReferenceLearner {
         }
     }
 
-    /// The actor's log-std ℓ.
-    pub fn log_std(&self) -> &[f64] {
-        let ls = self.actor.index.log_std.expect("the actor has a log-std");
-        &self.actor.theta[ls..ls + self.actor.index.out_dim]
-    }
-
-    /// (S1), (S2) `a ~ π(·|obs)`: the actor's pass (CBP's feature average sees it, (C1)) and a sample
-    /// with ε drawn per dimension in index order. Returns `(a, μ(obs))`.
-    pub fn act(&mut self, obs: &[f32]) -> (Vec<f64>, Vec<f64>) {
+    /// (S1), (S2) `a ~ π(·|obs)`: the actor's pass (CBP's feature average sees it, (C1)), its policy
+    /// (S2), (S13) and a sample with ε drawn per dimension in index order. Returns `(a, π(·|obs))`.
+    pub fn act(&mut self, obs: &[f32]) -> (Vec<f64>, Policy) {
         let x = self.input(obs);
         let pass = forward(&self.actor.index, &self.actor.theta, &x);
         if let Some(cbp) = &mut self.actor.cbp {
             update_feature_average(cbp, &pass);
         }
-        let eps: Vec<f64> = (0..pass.out.len()).map(|_| standard_normal(&mut self.rng) as f64).collect();
-        (sample_action(&pass.out, self.log_std(), &eps), pass.out)
+        let pi = policy(&self.actor.index, &self.actor.theta, &pass);
+        let eps: Vec<f64> = (0..pi.mean.len()).map(|_| standard_normal(&mut self.rng) as f64).collect();
+        (sample_action(&pi.mean, &pi.log_std, &eps), pi)
     }
 
     /// One update on `t` (S5)–(S10), in the order of docs/algorithms/stream-ac.md, "Update order, as
@@ -338,8 +335,10 @@ impl ReferenceLearner {
             }
             Method::Adam => {
                 let mut g = actor_loss_gradient(&actor.index, &actor.theta, &pi, &a, delta, c);
-                let ls = actor.index.log_std.expect("the actor has a log-std");
-                accumulate_log_std_grad(&mut g, &actor.log_std_grad, ls, cfg.accumulate_log_std_grad);
+                // (A5) is the log-std's; the softplus head has none (S13).
+                if let Some(ls) = actor.index.log_std {
+                    accumulate_log_std_grad(&mut g, &actor.log_std_grad, ls, cfg.accumulate_log_std_grad);
+                }
                 adam_update(actor, g, &cfg)
             }
             _ => {

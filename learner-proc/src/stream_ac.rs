@@ -16,7 +16,7 @@ use std::path::Path;
 use common::config::{LearnerConfig, Method};
 use nn::rng::{Role, StreamRng, rng_for};
 use nn::{
-    Arch, FlushDenormals, Isa, Layout, Net, init_actor, init_critic, load_checkpoint, log_prob_grad, sample_gaussian,
+    Arch, FlushDenormals, Gaussian, Isa, Layout, Net, PolicyHead, Scale, init_actor, init_critic, load_checkpoint,
     save_checkpoint,
 };
 use serde::{Deserialize, Serialize};
@@ -58,7 +58,10 @@ struct Buffers {
     s: Vec<f32>,
     s_next: Vec<f32>,
     g_mean: Vec<f32>,
+    /// ∂/∂ln σ, then the log-std's gradient (or, chained, the softplus head's `p`'s).
     g_log_std: Vec<f32>,
+    /// `[∂/∂μ ; ∂/∂p]` at the softplus head's output (docs/algorithms/stream-ac.md (S13)).
+    g_head: Vec<f32>,
     actor_replaced: Vec<Replacement>,
     critic_replaced: Vec<Replacement>,
     prepared_obs: Vec<f32>,
@@ -187,8 +190,10 @@ impl StreamLearner {
             ));
         }
         if method == Method::AdaptiveObGdCbp && !arch.is_paper_shape() {
-            // docs/algorithms/cbp.md's utilities are written for tanh features.
-            return Err(LearnerError::Arch("CBP runs tanh networks only (learner.activation)".into()));
+            // docs/algorithms/cbp.md's utilities are written for tanh features and the log-std head.
+            return Err(LearnerError::Arch(
+                "CBP runs tanh networks with the log-std head only (learner.activation, learner.policy_head)".into(),
+            ));
         }
         let (actor_params, critic_params) = initial_weights(cfg, &arch, seed)?;
         let obgd = |kappa| ObGd { lr: cfg.lr(), gamma: cfg.gamma, lambda: cfg.lambda, kappa };
@@ -234,6 +239,7 @@ impl StreamLearner {
         let critic_cbp = cbp(&critic_layout, 1);
         let partner = if cfg.threads >= 2 { Some(Partner::new().map_err(LearnerError::Thread)?) } else { None };
         let a = arch.act_dim;
+        let head_width = actor_layout.out_dim();
         Ok(Self {
             method,
             arch,
@@ -261,6 +267,7 @@ impl StreamLearner {
                 s_next: vec![0.0; arch.obs_dim],
                 g_mean: vec![0.0; a],
                 g_log_std: vec![0.0; a],
+                g_head: vec![0.0; head_width],
                 actor_replaced: Vec::new(),
                 critic_replaced: Vec::new(),
                 prepared_obs: vec![0.0; arch.obs_dim],
@@ -270,7 +277,7 @@ impl StreamLearner {
     }
 
     /// Sample `a ~ π(·|obs)` under the current weights with the learner's `Role::Learner` stream
-    /// (through [`sample_gaussian`], as eval does); `out` gets the unclipped action. With two threads
+    /// (through [`Gaussian::sample`], as eval does); `out` gets the unclipped action. With two threads
     /// the critic's forward pass of `obs` is computed alongside, for the coming [`Self::update`].
     pub fn act(&mut self, obs: &[f32], out: &mut [f32]) {
         assert!(obs.len() == self.arch.obs_dim && out.len() == self.arch.act_dim, "act: observation/action length");
@@ -287,8 +294,7 @@ impl StreamLearner {
             || {
                 let [slot] = actor.forward([input]);
                 actor.observe_cbp(slot); // CBP's forward hook sees sampling passes (docs/algorithms/cbp.md (C1))
-                let (mean, log_std) = actor.head(slot);
-                sample_gaussian(mean, log_std, rng, out);
+                actor.head(slot).sample(rng, out);
             },
             || {
                 if speculate {
@@ -319,7 +325,8 @@ impl StreamLearner {
     /// observation, for the time the world steps on `action`: the critic's owed step, then the
     /// critic's forward pass of `obs` (V(s) of the coming update; it applies that step on the way),
     /// and for ObGD the actor's trace `z ← γλ·z + ∇log π(action|obs)` (no δ in it, docs/algorithms/obgd.md (O1)–(O5);
-    /// the log-std's term waits for sign(δ)). The coming [`Self::update`] must be on `(obs, action)`.
+    /// the log-std's term waits for sign(δ)). Not the softplus head's actor: its entropy term, which needs
+    /// sign(δ), reaches every weight through `p` (docs/algorithms/stream-ac.md (S13)). The coming [`Self::update`] must be on `(obs, action)`.
     /// The bits are those of an unprepared update. A no-op unless [`Self::can_prepare`].
     pub fn prepare(&mut self, obs: &[f32], action: &[f32]) {
         assert!(
@@ -335,9 +342,11 @@ impl StreamLearner {
         let Self { actor, critic, buf, policy_opt, .. } = self;
         critic.forward([obs]);
         let Optimizer::ObGd(o) = policy_opt else { return };
+        if self.arch.policy_head != PolicyHead::LogStd {
+            return;
+        }
         let [pi] = actor.forward([obs]); // act's pass, from the cache
-        let (mean, log_std) = actor.head(pi);
-        log_prob_grad(mean, log_std, action, &mut buf.g_mean, &mut buf.g_log_std);
+        actor.head(pi).log_prob_grad(action, &mut buf.g_mean, &mut buf.g_log_std);
         let actor_norm = actor.trace_step(pi, &buf.g_mean, None, o.rule());
         buf.prepared_obs.copy_from_slice(obs);
         buf.prepared_action.copy_from_slice(action);
@@ -418,9 +427,9 @@ impl StreamLearner {
             accumulate_log_std_grad: self.accumulate_log_std_grad,
         };
         let (gamma, residual) = (self.gamma, self.residual_critic);
-        let (g_mean, g_log_std, actor_replaced) = (&mut buf.g_mean, &mut buf.g_log_std, &mut buf.actor_replaced);
-        let critic_replaced = &mut buf.critic_replaced;
-        let mut policy_half = || policy_step(actor, policy_opt, pi, &policy, traced, g_mean, g_log_std, actor_replaced);
+        let grads = HeadGrads { mean: &mut buf.g_mean, ln_std: &mut buf.g_log_std, head: &mut buf.g_head };
+        let (actor_replaced, critic_replaced) = (&mut buf.actor_replaced, &mut buf.critic_replaced);
+        let policy_half = || policy_step(actor, policy_opt, pi, &policy, traced, grads, actor_replaced);
         let mut value_half =
             || value_step(critic, value_opt, [vs, vs_next], delta, done, gamma, residual, critic_replaced);
         let (actor_info, critic_info) = match partner.as_mut() {
@@ -594,10 +603,10 @@ impl StreamLearner {
         })
     }
 
-    /// Test hook of the reference comparison (`crate::reference`): the action mean and log-std the
-    /// last [`Self::act`] sampled from, read from its cached forward pass (nothing is applied).
+    /// Test hook of the reference comparison (`crate::reference`): the policy the last [`Self::act`]
+    /// sampled from, read from its cached forward pass (nothing is applied).
     #[cfg(test)]
-    pub(crate) fn last_act_policy(&self) -> (&[f32], &[f32]) {
+    pub(crate) fn last_act_policy(&self) -> Gaussian<'_> {
         let slot = self.actor.find(&self.buf.act_input).expect("act's forward pass is cached");
         self.actor.head(slot)
     }
@@ -611,33 +620,63 @@ impl StreamLearner {
     }
 }
 
+/// The actor's gradient buffers of one policy step.
+struct HeadGrads<'a> {
+    /// ∂/∂μ.
+    mean: &'a mut [f32],
+    /// ∂/∂ln σ, which for the log-std head is its gradient.
+    ln_std: &'a mut [f32],
+    /// `[∂/∂μ ; ∂/∂p]` of the softplus head.
+    head: &'a mut [f32],
+}
+
+impl HeadGrads<'_> {
+    /// Where the gradient with respect to μ and ln σ (the same for both heads: (S3), (S6), (A3))
+    /// goes: for the log-std head, μ's through the network and ln σ's into `actor_logstd`; for the
+    /// softplus head, `[∂/∂μ ; ∂/∂p]` with `∂ln σ/∂p = sigmoid(p)/σ` all through the network
+    /// (docs/algorithms/stream-ac.md (S13)). Returns (gradient at the head output, log-std gradient).
+    fn through_head(&mut self, policy: Gaussian) -> (&[f32], Option<&[f32]>) {
+        match policy.scale {
+            Scale::LogStd(_) => (&*self.mean, Some(&*self.ln_std)),
+            Scale::Softplus(_) => {
+                policy.scale_grad(self.ln_std);
+                let (mean, p) = self.head.split_at_mut(self.mean.len());
+                mean.copy_from_slice(self.mean);
+                p.copy_from_slice(self.ln_std);
+                (&*self.head, None)
+            }
+        }
+    }
+}
+
 /// The policy step (docs/algorithms/stream-ac.md (S5)–(S8)): trace `z_θ ← γλ z_θ + ∇log π(a|s) + c·sign(δ)·∇H` and ObGD
-/// / AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (docs/algorithms/adam.md). `traced` is set
-/// when [`StreamLearner::prepare`] has traced all but the log-std (ObGD; its Σ|z| so far).
-#[allow(clippy::too_many_arguments)]
+/// / AdaptiveObGD step on it, or Adam on `−δ·log π(a|s) − c·sign(δ)·H` (docs/algorithms/adam.md), under either
+/// policy head ((S3), (S13)). `traced` is set when [`StreamLearner::prepare`] has traced all but the log-std
+/// (ObGD with the log-std head; its Σ|z| so far).
 fn policy_step(
     actor: &mut Network,
     opt: &mut Optimizer,
     slot: usize,
     p: &PolicyStep,
     traced: Option<f64>,
-    g_mean: &mut [f32],
-    g_log_std: &mut [f32],
+    mut g: HeadGrads,
     replaced: &mut Vec<Replacement>,
 ) -> NetUpdate {
     replaced.clear();
     // SEED's update_params evaluates π(·|s) once more: CBP's forward hook sees that pass too.
     actor.observe_cbp(slot);
-    let (mean, log_std) = actor.head(slot);
-    log_prob_grad(mean, log_std, p.action, g_mean, g_log_std);
-    // ∇H is 1 for every log-std and 0 elsewhere (state-independent σ).
+    actor.head(slot).log_prob_grad(p.action, g.mean, g.ln_std);
+    // ∇H is 1 for every ln σ and 0 for μ (S3); the softplus head takes it on through p (S13).
     let entropy = p.entropy_coeff * sign(p.delta);
     match opt {
         Optimizer::ObGd(o) => {
-            g_log_std.iter_mut().for_each(|g| *g += entropy);
+            g.ln_std.iter_mut().for_each(|g| *g += entropy);
             let norm = match traced {
-                None => actor.trace_step(slot, g_mean, Some(g_log_std), o.rule()),
-                Some(n) => n + actor.log_std_trace(g_log_std, o.rule()),
+                None => {
+                    let (g_out, g_log_std) = g.through_head(actor.head(slot));
+                    actor.trace_step(slot, g_out, g_log_std, o.rule())
+                }
+                Some(n) => n + actor.log_std_trace(g.ln_std, o.rule()),
             };
             let step = o.step_size(p.delta, norm);
             let replacements = actor.cbp_replace(replaced);
@@ -645,9 +684,10 @@ fn policy_step(
             NetUpdate { step_size: step, norm, replacements }
         }
         Optimizer::AdaptiveObGd(o) => {
-            g_log_std.iter_mut().for_each(|g| *g += entropy);
+            g.ln_std.iter_mut().for_each(|g| *g += entropy);
             let c = o.begin_step(p.delta);
-            let norm = actor.trace_step(slot, g_mean, Some(g_log_std), AdaptiveObGd::rule(c));
+            let (g_out, g_log_std) = g.through_head(actor.head(slot));
+            let norm = actor.trace_step(slot, g_out, g_log_std, AdaptiveObGd::rule(c));
             let step = o.step_size(p.delta, norm);
             // CBP between the gradient and the optimizer step (docs/algorithms/cbp.md (C5)).
             let replacements = actor.cbp_replace(replaced);
@@ -655,16 +695,19 @@ fn policy_step(
             NetUpdate { step_size: step, norm, replacements }
         }
         Optimizer::Adam(o) => {
-            // ∂loss/∂μ = −δ·(a−μ)/σ²;  ∂loss/∂log σ = −δ·((a−μ)²/σ² − 1) − c·sign(δ)
-            g_mean.iter_mut().for_each(|g| *g *= -p.delta);
-            g_log_std.iter_mut().for_each(|g| *g = -p.delta * *g - entropy);
-            let mut norm2 = actor.adam_backward(&[(slot, g_mean)]);
-            let acc = actor.adam_log_std_grad_mut();
-            for (a, g) in acc.iter_mut().zip(g_log_std.iter()) {
-                // As coded: actor_logstd.grad is never zeroed, so it keeps the last (clipped) gradient.
-                *a = if p.accumulate_log_std_grad { *a + g } else { *g };
+            // ∂loss/∂μ = −δ·(a−μ)/σ²;  ∂loss/∂ln σ = −δ·((a−μ)²/σ² − 1) − c·sign(δ)
+            g.mean.iter_mut().for_each(|g| *g *= -p.delta);
+            g.ln_std.iter_mut().for_each(|g| *g = -p.delta * *g - entropy);
+            let (g_out, g_log_std) = g.through_head(actor.head(slot));
+            let mut norm2 = actor.adam_backward(&[(slot, g_out)]);
+            if let Some(g_log_std) = g_log_std {
+                let acc = actor.adam_log_std_grad_mut();
+                for (a, g) in acc.iter_mut().zip(g_log_std.iter()) {
+                    // As coded: actor_logstd.grad is never zeroed, so it keeps the last (clipped) gradient.
+                    *a = if p.accumulate_log_std_grad { *a + g } else { *g };
+                }
+                norm2 += acc.iter().map(|&g| g as f64 * g as f64).sum::<f64>();
             }
-            norm2 += acc.iter().map(|&g| g as f64 * g as f64).sum::<f64>();
             actor.adam_scale(o.clip_coef(norm2));
             let c = o.begin_step();
             actor.defer(Pending::Adam(c));

@@ -1,6 +1,8 @@
 //! Finite-difference checks of ∇log π(a|s), ∇H and ∇V(s) through every layer (LayerNorm included):
 //! against an independent f64 network, for both the reference backward pass in `nn` and the
-//! learner's fused backward (its eligibility trace after one step from zero *is* the gradient).
+//! learner's fused backward (its eligibility trace after one step from zero *is* the gradient); and
+//! the same for the softplus policy head (docs/algorithms/stream-ac.md (S13)), whose σ depends on the
+//! state, so that ∇H reaches every weight.
 
 mod support;
 
@@ -10,7 +12,7 @@ use common::config::Method;
 use learner_proc::{StreamLearner, Transition};
 use nn::mlp::{Activations, Layout, backward_reference, forward};
 use nn::rng::{Role, rng_for};
-use nn::{Isa, Net, log_prob_grad, save_checkpoint};
+use nn::{Arch, Isa, Net, PolicyHead, log_prob_grad, save_checkpoint};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 use support::*;
@@ -114,5 +116,58 @@ fn gradients_match_finite_differences_without_layer_norm() {
 fn gradients_match_finite_differences_with_layer_norm() {
     for isa in nn::kernels::supported_isas() {
         check(true, isa);
+    }
+}
+
+/// log π(a|s) and H of the softplus head in f64 (S13): μ and p are the head's `2·act` outputs,
+/// σ = ln(1 + eᵖ).
+fn ref_softplus_policy(arch: &Arch, p: &[f64], s: &[f64], a: &[f64]) -> (f64, f64) {
+    let out = ref_forward(arch, Net::Actor, p, s);
+    let (n, half_ln_2pi) = (arch.act_dim, 0.5 * (2.0 * std::f64::consts::PI).ln());
+    let sigma = |i: usize| (1.0 + out[n + i].exp()).ln();
+    let log_prob = (0..n).map(|i| -0.5 * ((a[i] - out[i]) / sigma(i)).powi(2) - sigma(i).ln() - half_ln_2pi).sum();
+    let entropy = (0..n).map(|i| 0.5 + half_ln_2pi + sigma(i).ln()).sum();
+    (log_prob, entropy)
+}
+
+#[test]
+fn softplus_head_gradients_match_finite_differences() {
+    for isa in nn::kernels::supported_isas() {
+        let (mut cfg, arch) = small(Method::ObGd, 5, 3, 20, 2, false);
+        let arch = Arch { policy_head: PolicyHead::Softplus, ..arch };
+        cfg.policy_head = PolicyHead::Softplus;
+        cfg.threads = 1;
+        let actor = random_params(arch.actor_param_count(), 3);
+        let critic = random_params(arch.critic_param_count(), 4);
+        let dir = std::env::temp_dir().join(format!("streamrl-grad-softplus-{}-{isa:?}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("init.safetensors");
+        save_checkpoint(&path, &arch, &actor, Some(&critic), &BTreeMap::new()).unwrap();
+        cfg.pretrained = Some(path);
+
+        let s = [0.3f32, -1.2, 0.8, 0.05, -0.6];
+        let a = [0.4f32, -0.9, 0.2];
+        let t = Transition { obs: &s, action: &a, reward: 0.7, next_obs: &s, terminated: false, truncated: false };
+        // The trace after one update from zero, without and with the entropy term.
+        let mut traces = Vec::new();
+        let mut sign = 0.0;
+        for c in [0.0, 0.25] {
+            cfg.entropy_coeff = Some(c);
+            let mut l = StreamLearner::with_isa(&cfg, arch, 3, isa).unwrap();
+            sign = l.update(&t).delta.signum() as f64;
+            traces.push(l.actor_state().trace.clone());
+        }
+        let (p64, s64, a64) = (to64(&actor), to64(&s), to64(&a));
+        let mut rng = rng_for(5, Role::Sim, 2);
+        let indices = sample_indices(&specs(&arch, Net::Actor), 6, &mut rng);
+        for (name, i) in &indices {
+            let f = fd(&p64, *i, 1e-5, |p| ref_softplus_policy(&arch, p, &s64, &a64).0);
+            let fh = fd(&p64, *i, 1e-5, |p| ref_softplus_policy(&arch, p, &s64, &a64).1);
+            let (z, z_ent) = (traces[0][*i] as f64, traces[1][*i] as f64);
+            assert!(close(z, f), "{isa:?} ∇log π: {name}[{i}] learner {z} vs fd {f}");
+            let with_h = f + 0.25 * sign * fh;
+            assert!(close(z_ent, with_h), "{isa:?} ∇H: {name}[{i}] learner {z_ent} vs {with_h}");
+        }
+        assert!(indices.iter().any(|(n, _)| n == "actor_std.weight") && indices.len() > 50);
     }
 }

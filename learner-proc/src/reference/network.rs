@@ -1,11 +1,11 @@
 //! The networks of docs/algorithms/stream-ac.md (S1) with the LayerNorm of
-//! docs/algorithms/layernorm.md (L1)–(L4), or without its gain and shift (S12), and tanh or leaky ReLU
-//! (S11): layout, forward pass, backward pass.
+//! docs/algorithms/layernorm.md (L1)–(L4), or without its gain and shift (S12), tanh or leaky ReLU
+//! (S11), and the actor's log-std (S2) or softplus head (S13): layout, forward pass, backward pass.
 
 // Index loops read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
-use nn::{Activation, Arch, LEAKY_RELU_SLOPE, LayerNorm, Net, TensorRole};
+use nn::{Activation, Arch, LEAKY_RELU_SLOPE, LayerNorm, Net, PolicyHead, TensorRole};
 
 /// Where one linear layer's tensors start in a network's flat parameter vector (S1).
 #[derive(Debug, Clone)]
@@ -25,16 +25,20 @@ pub struct LayerIndex {
 }
 
 /// The layout of one network (S1): its linear layers, input side first (the last is the head), and
-/// the actor's log-std (S2).
+/// the actor's log-std (S2) or, with the softplus head (S13), the head's `2·act` outputs `[μ ; p]`.
 #[derive(Debug, Clone)]
 pub struct NetIndex {
     /// Linear layers.
     pub layers: Vec<LayerIndex>,
-    /// Offset of the actor's log-std ℓ (none for the critic).
+    /// Offset of the actor's log-std ℓ (none for the critic and the softplus head).
     pub log_std: Option<usize>,
+    /// (S2), (S13) The actor's policy head (none for the critic).
+    pub policy_head: Option<PolicyHead>,
+    /// Action dimensions (actor).
+    pub act_dim: usize,
     /// (S1), (S11) The hidden activation f.
     pub activation: Activation,
-    /// Action dimensions (actor) or 1 (critic).
+    /// Width of the head: action dimensions (log-std actor), twice that (softplus actor) or 1 (critic).
     pub out_dim: usize,
     /// Number of parameters.
     pub len: usize,
@@ -64,6 +68,8 @@ pub fn net_index(arch: &Arch, net: Net) -> NetIndex {
     NetIndex {
         layers,
         log_std: offset(TensorRole::LogStd),
+        policy_head: (net == Net::Actor).then_some(arch.policy_head),
+        act_dim: arch.act_dim,
         activation: arch.activation,
         out_dim,
         len: tensors.iter().map(|t| t.len()).sum(),
@@ -83,7 +89,7 @@ pub struct Pass {
     pub y: Vec<Vec<f64>>,
     /// Output `h = f(y)` of every hidden layer.
     pub h: Vec<Vec<f64>>,
-    /// The head's output: the action mean μ(s) or the value V(s).
+    /// The head's output: the action mean μ(s), `[μ(s) ; p(s)]` (S13), or the value V(s).
     pub out: Vec<f64>,
 }
 

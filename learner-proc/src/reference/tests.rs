@@ -1,12 +1,13 @@
 //! The fast learner against the reference (docs/algorithms/reference.md): every method, with and
-//! without LayerNorm (with or without gain and shift), tanh or leaky ReLU, CBP under both utilities, observation normalisation and reward scaling, on every
+//! without LayerNorm (with or without gain and shift), tanh or leaky ReLU, the log-std or the softplus
+//! policy head, CBP under both utilities, observation normalisation and reward scaling, on every
 //! ISA this CPU runs and in every call order of the stream, over a few hundred synthetic transitions
 //! with terminations and truncations.
 
 use common::config::{CbpUtility, LearnerConfig, Method};
 use nn::kernels::supported_isas;
 use nn::rng::{Role, StreamRng, rng_for, standard_normal};
-use nn::{Activation, Arch, Isa, LayerNorm, Net};
+use nn::{Activation, Arch, Isa, LayerNorm, Net, PolicyHead};
 use rand::RngExt;
 
 use super::policy::log_prob;
@@ -58,6 +59,7 @@ struct Case {
     method: Method,
     layer_norm: LayerNorm,
     activation: Activation,
+    policy_head: PolicyHead,
     utility: CbpUtility,
     normalise: bool,
 }
@@ -69,6 +71,7 @@ impl Case {
             method,
             layer_norm,
             activation: Activation::Tanh,
+            policy_head: PolicyHead::LogStd,
             utility: CbpUtility::OutgoingWeights,
             normalise: false,
         }
@@ -78,6 +81,11 @@ impl Case {
     /// a LayerNorm without gain and shift.
     fn streaming_drl(method: Method) -> Self {
         Self { layer_norm: LayerNorm::Plain, activation: Activation::LeakyRelu, ..Self::new(method, false) }
+    }
+
+    /// The same with the softplus policy head (S13): Elsayed et al.'s `stream_ac_continuous.py` actor.
+    fn softplus(self) -> Self {
+        Self { policy_head: PolicyHead::Softplus, ..self }
     }
 }
 
@@ -101,7 +109,9 @@ fn config(case: Case) -> (LearnerConfig, Arch) {
     cfg.scale_reward = case.normalise;
     cfg.activation = case.activation;
     cfg.layer_norm = Some(case.layer_norm);
-    let arch = Arch { activation: case.activation, ..Arch::mlp(7, 3, 21, 3, case.layer_norm) };
+    cfg.policy_head = case.policy_head;
+    let shape = Arch::mlp(7, 3, 21, 3, case.layer_norm);
+    let arch = Arch { activation: case.activation, policy_head: case.policy_head, ..shape };
     (cfg, arch)
 }
 
@@ -239,11 +249,10 @@ fn step_dev(fast: &NetUpdate, reference: &RefNetUpdate) -> f64 {
 fn act_both(fast: &mut StreamLearner, reference: &mut ReferenceLearner, obs: &[f32], dev: &mut Deviations) -> Vec<f32> {
     let mut a = vec![0.0f32; fast.arch().act_dim];
     fast.act(obs, &mut a);
-    let (mean, log_std) = fast.last_act_policy();
-    let fast_log_prob = nn::log_prob(mean, log_std, &a);
-    let (a_ref, mean_ref) = reference.act(obs);
+    let fast_log_prob = fast.last_act_policy().log_prob(&a);
+    let (a_ref, pi_ref) = reference.act(obs);
     let a64 = to64(&a);
-    let ref_log_prob = log_prob(&mean_ref, reference.log_std(), &a64);
+    let ref_log_prob = log_prob(&pi_ref.mean, &pi_ref.log_std, &a64);
     for (f, r) in a64.iter().zip(&a_ref) {
         dev.action = dev.action.max(rel(*f, *r));
     }
@@ -479,6 +488,17 @@ fn leaky_relu_alone_and_plain_layer_norm_alone_match_the_reference() {
 #[test]
 fn streaming_drl_networks_with_normalisation_match_the_reference() {
     check(Case { normalise: true, ..Case::streaming_drl(Method::ObGd) });
+}
+
+#[test]
+fn softplus_head_matches_the_reference() {
+    // The halfcheetah config's learner (normalised, so the fast learner neither defers nor prepares),
+    // the same without normalisation (prepare skips the actor), then the other optimizers and shapes.
+    check(Case { normalise: true, ..Case::streaming_drl(Method::ObGd).softplus() });
+    check(Case::streaming_drl(Method::ObGd).softplus());
+    check(Case::new(Method::AdaptiveObGd, false).softplus());
+    check(Case::new(Method::AdaptiveObGdLn, true).softplus());
+    check(Case::streaming_drl(Method::Adam).softplus());
 }
 
 #[test]
