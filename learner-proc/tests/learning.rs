@@ -1,6 +1,7 @@
 //! End-to-end learning on a task made for the test: a point mass in the plane moving to a random
-//! goal. `obgd`, `adaptive-obgd` and `adaptive-obgd+ln` must reach a return that a random policy never
-//! reaches; with the sign of the policy's δ flipped (a test of this test) the same budget must not get
+//! goal. `obgd`, `adaptive-obgd` and `adaptive-obgd+ln`, and `obgd` on the streaming-drl network with
+//! its softplus policy head (docs/algorithms/stream-ac.md (S11)–(S13)), must reach a return that a
+//! random policy never reaches; with the sign of the policy's δ flipped (a test of this test) the same budget must not get
 //! there. (Flipping δ for the critic too makes the value diverge, and AdaptiveObGD's normalised steps
 //! still extract a usable policy signal from that — not a clean negative control.)
 
@@ -8,11 +9,36 @@ mod support;
 
 use common::config::Method;
 use learner_proc::{StreamLearner, Transition};
+use nn::{Activation, Arch, LayerNorm, PolicyHead};
 use support::*;
 
+/// What is trained: a method on the paper's network, or `obgd` on the streaming-drl one.
+#[derive(Clone, Copy, Debug)]
+enum Learner {
+    Paper(Method),
+    /// Leaky ReLU, LayerNorm without gain and shift, σ from a softplus head.
+    StreamingDrl,
+}
+
+const LEARNERS: [Learner; 4] = [
+    Learner::Paper(Method::ObGd),
+    Learner::Paper(Method::AdaptiveObGd),
+    Learner::Paper(Method::AdaptiveObGdLn),
+    Learner::StreamingDrl,
+];
+
 /// Mean return of the last `window` episodes after `steps` stream steps.
-fn train(method: Method, steps: u64, flip_delta: bool) -> f64 {
-    let (mut cfg, arch) = small(method, 4, 2, 64, 3, method.layer_norm());
+fn train(learner: Learner, steps: u64, flip_delta: bool) -> f64 {
+    let method = match learner {
+        Learner::Paper(m) => m,
+        Learner::StreamingDrl => Method::ObGd,
+    };
+    let (mut cfg, mut arch) = small(method, 4, 2, 64, 3, method.layer_norm());
+    if let Learner::StreamingDrl = learner {
+        (cfg.activation, cfg.layer_norm, cfg.policy_head) =
+            (Activation::LeakyRelu, Some(LayerNorm::Plain), PolicyHead::Softplus);
+        arch = Arch { activation: cfg.activation, layer_norm: LayerNorm::Plain, policy_head: cfg.policy_head, ..arch };
+    }
     cfg.threads = 1;
     let mut l = StreamLearner::new(&cfg, arch, 1).unwrap();
     if flip_delta {
@@ -45,10 +71,10 @@ const BUDGET: u64 = 150_000;
 fn stream_methods_learn_what_a_random_policy_never_reaches() {
     let random = random_policy_best();
     let threshold = random + 3.0;
-    for m in [Method::ObGd, Method::AdaptiveObGd, Method::AdaptiveObGdLn] {
-        let r = train(m, BUDGET, false);
-        println!("{}: mean return {r:.2} (random policy best {random:.2}, threshold {threshold:.2})", m.name());
-        assert!(r > threshold, "{}: {r:.2} ≤ {threshold:.2}", m.name());
+    for l in LEARNERS {
+        let r = train(l, BUDGET, false);
+        println!("{l:?}: mean return {r:.2} (random policy best {random:.2}, threshold {threshold:.2})");
+        assert!(r > threshold, "{l:?}: {r:.2} ≤ {threshold:.2}");
     }
 }
 
@@ -56,9 +82,9 @@ fn stream_methods_learn_what_a_random_policy_never_reaches() {
 fn flipped_delta_does_not_learn() {
     let random = random_policy_best();
     let threshold = random + 3.0;
-    for m in [Method::ObGd, Method::AdaptiveObGd, Method::AdaptiveObGdLn] {
-        let r = train(m, BUDGET, true);
-        println!("{} with −δ: mean return {r:.2} (threshold {threshold:.2})", m.name());
-        assert!(r < threshold, "{} learned with the sign of δ flipped: {r:.2}", m.name());
+    for l in LEARNERS {
+        let r = train(l, BUDGET, true);
+        println!("{l:?} with −δ: mean return {r:.2} (threshold {threshold:.2})");
+        assert!(r < threshold, "{l:?} learned with the sign of δ flipped: {r:.2}");
     }
 }

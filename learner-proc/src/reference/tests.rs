@@ -510,4 +510,6 @@ fn a_broken_update_is_caught() {
         assert!(!dev.within_tolerance(), "{method:?}: a flipped policy step went unnoticed: {dev:?}");
         assert!(dev.weights > 10.0 * TOL_WEIGHTS && dev.action > 10.0 * TOL, "{method:?}: barely noticed: {dev:?}");
     }
+    let dev = run(Case::streaming_drl(Method::ObGd).softplus(), Isa::Portable, Order::Lockstep, Some(150));
+    assert!(dev.weights > 10.0 * TOL_WEIGHTS && dev.action > 10.0 * TOL, "softplus: barely noticed: {dev:?}");
 }
