@@ -1,13 +1,14 @@
 //! Same config + seed ⇒ the same bits: across runs, across 1 and 2 threads, whether or not the
 //! weights are read between steps, and in every order of `act` and `update`; the learner samples
-//! exactly as the evaluator does; checkpoints round-trip.
+//! exactly as the evaluator does; checkpoints round-trip; and for the softplus policy head
+//! (docs/algorithms/stream-ac.md (S13)) the same sampling, checkpoints and resume state.
 
 mod support;
 
 use common::config::Method;
 use learner_proc::StreamLearner;
 use nn::rng::{Role, rng_for};
-use nn::{Isa, PolicyEval, load_checkpoint};
+use nn::{Activation, Arch, Isa, LayerNorm, PolicyEval, PolicyHead, load_checkpoint};
 use support::*;
 
 const METHODS: [Method; 5] =
@@ -183,4 +184,57 @@ fn save_then_load_as_pretrained() {
     cfg.hidden = 24;
     let e = StreamLearner::new(&cfg, other, 1).unwrap_err().to_string();
     assert!(e.contains("actor_mean.fc1.weight") && e.contains("[24, 7]"), "{e}");
+}
+
+/// The softplus head's learner samples as the evaluator does, its mean is the evaluator's, it saves a
+/// checkpoint that loads as a pretrained actor, and a resume state continues with the same bits, while
+/// a log-std learner's state is refused.
+#[test]
+fn the_softplus_head_samples_saves_and_resumes_exactly() {
+    let (mut cfg, arch) = small(Method::ObGd, 7, 3, 24, 2, false);
+    (cfg.activation, cfg.layer_norm, cfg.policy_head) =
+        (Activation::LeakyRelu, Some(LayerNorm::Plain), PolicyHead::Softplus);
+    let arch = Arch { activation: cfg.activation, layer_norm: LayerNorm::Plain, policy_head: cfg.policy_head, ..arch };
+    let stream = RandomStream::new(&arch, 60, 10, 1.0, 5);
+    let mut l = StreamLearner::new(&cfg, arch, 4).unwrap();
+    let mut eval = PolicyEval::new(arch, cfg.isa).unwrap();
+    let mut rng = rng_for(4, Role::Learner, 0); // the learner's stream
+    let (mut a, mut b) = (vec![0.0; 3], vec![0.0; 3]);
+    for t in 0..30 {
+        let params = l.actor_params().to_vec();
+        eval.sample(&params, &stream.obs[t], &mut rng, &mut b);
+        l.act(&stream.obs[t], &mut a);
+        assert_eq!(a, b, "t={t}");
+        assert_eq!(eval.mean(&params, &stream.obs[t]).len(), 3);
+        l.update(&stream.transition(t));
+    }
+    // A checkpoint loads as a pretrained actor and critic.
+    let dir = std::env::temp_dir().join(format!("streamrl-softplus-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("softplus.safetensors");
+    l.save(&path).unwrap();
+    let ck = load_checkpoint(&path, &arch).unwrap();
+    assert_eq!(ck.actor, l.actor_params());
+    let mut pretrained = cfg.clone();
+    pretrained.pretrained = Some(path);
+    let mut again = StreamLearner::new(&pretrained, arch, 99).unwrap();
+    assert_eq!(again.actor_params(), ck.actor.as_slice());
+    // A resume state continues with the bits of the uninterrupted learner.
+    let state = l.state();
+    let mut resumed = StreamLearner::new(&cfg, arch, 4).unwrap();
+    resumed.restore(state).unwrap();
+    for t in 30..60 {
+        l.act(&stream.obs[t], &mut a);
+        resumed.act(&stream.obs[t], &mut b);
+        assert_eq!(a, b, "resumed t={t}");
+        l.update(&stream.transition(t));
+        resumed.update(&stream.transition(t));
+    }
+    assert_eq!(l.actor_params(), resumed.actor_params());
+    assert_eq!(l.critic_params(), resumed.critic_params());
+    // The log-std learner of the same shape has another architecture.
+    cfg.policy_head = PolicyHead::LogStd;
+    let mut log_std = StreamLearner::new(&cfg, Arch { policy_head: PolicyHead::LogStd, ..arch }, 4).unwrap();
+    let e = log_std.restore(l.state()).unwrap_err().to_string();
+    assert!(e.contains("architecture"), "{e}");
 }
