@@ -293,7 +293,10 @@ fn signalling_every_process_stops_cleanly_and_the_run_resumes_bit_for_bit() {
     let Some(py) = python() else { return };
     let dir = scratch("python-world-resume");
     // Episodes of exactly 200 steps: the shutdown lands inside one unless its step is a multiple of 200.
-    let config = reach_config(&dir, &py, 6_000, &["--horizon=200", "--no-terminate"], "");
+    // At ≥ 1 ms a training step the run lasts ≥ 6 s, so the signal after the second evaluation (step
+    // 2500) lands before its end on a machine of any speed.
+    let world = ["--horizon=200", "--no-terminate", "--step-delay-ms=1"];
+    let config = reach_config(&dir, &py, 6_000, &world, "");
     let text = std::fs::read_to_string(&config).unwrap().replace("episodes = 20", "episodes = 2");
     std::fs::write(&config, text + "\n[checkpoint]\nevery = 0\n").unwrap();
     let r = run(&config, &dir.join("reference"));

@@ -7,10 +7,12 @@ truncated after 20 steps. A random policy returns about -8, one that has learnt 
 update does on the true reward) while evaluation keeps the true reward: success then falls to 0.
 `--no-success` leaves `info["success"]` out: a world without a success signal, reported by its return.
 `--horizon=N` truncates after N steps instead of 20; `--no-terminate` lets a success run on to the
-truncation (every episode is then exactly N steps long).
+truncation (every episode is then exactly N steps long); `--step-delay-ms=N` makes the training world
+take at least N ms per step (a run that lasts long enough to be interrupted on any machine).
 """
 
 import sys
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -19,14 +21,14 @@ from streamrl_world import serve
 
 
 class Reach(gym.Env):
-    def __init__(self, flip=False, obs_dim=1, act_dim=1, success_info=True, horizon=20, terminate=True):
+    def __init__(self, flip=False, obs_dim=1, act_dim=1, success_info=True, horizon=20, terminate=True, delay_s=0.0):
         # Extra observation entries are zero, extra actions ignored (`--obs-dim`/`--act-dim`: the wire at
         # a real task's sizes, e.g. Humanoid-v5's 348 and 17).
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (obs_dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
         self.sign = -1.0 if flip else 1.0
         self.success_info = success_info
-        self.horizon, self.terminate = horizon, terminate
+        self.horizon, self.terminate, self.delay_s = horizon, terminate, delay_s
         self.t = 0.0
         self.n = 0
 
@@ -42,6 +44,8 @@ class Reach(gym.Env):
         return o
 
     def step(self, action):
+        if self.delay_s:
+            time.sleep(self.delay_s)
         err = abs(float(action[0]) - self.t)
         self.n += 1
         success = err < 0.1
@@ -66,5 +70,6 @@ if __name__ == "__main__":
         success_info="--no-success" not in sys.argv,
         horizon=arg("horizon", 20),
         terminate="--no-terminate" not in sys.argv,
+        delay_s=arg("step-delay-ms", 0) / 1000.0 if os.environ.get("STREAMRL_WORLD") == "train" else 0.0,
     )
     serve(env, name="Reach1D")
