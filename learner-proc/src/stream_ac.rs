@@ -325,9 +325,9 @@ impl StreamLearner {
     /// observation, for the time the world steps on `action`: the critic's owed step, then the
     /// critic's forward pass of `obs` (V(s) of the coming update; it applies that step on the way),
     /// and for ObGD the actor's trace `z ← γλ·z + ∇log π(action|obs)` (no δ in it, docs/algorithms/obgd.md (O1)–(O5);
-    /// the log-std's term waits for sign(δ)). Not the softplus head's actor: its entropy term, which needs
-    /// sign(δ), reaches every weight through `p` (docs/algorithms/stream-ac.md (S13)). The coming [`Self::update`] must be on `(obs, action)`.
-    /// The bits are those of an unprepared update. A no-op unless [`Self::can_prepare`].
+    /// the log-std's term waits for sign(δ)). Not the softplus head's actor: its entropy term, which
+    /// needs sign(δ), reaches every weight through `p` (docs/algorithms/stream-ac.md (S13)). The coming
+    /// [`Self::update`] must be on `(obs, action)`. The bits are those of an unprepared update. A no-op unless [`Self::can_prepare`].
     pub fn prepare(&mut self, obs: &[f32], action: &[f32]) {
         assert!(
             obs.len() == self.arch.obs_dim && action.len() == self.arch.act_dim,

@@ -1,8 +1,8 @@
 //! End-to-end learning on a task made for the test: a point mass in the plane moving to a random
 //! goal. `obgd`, `adaptive-obgd` and `adaptive-obgd+ln`, and `obgd` on the streaming-drl network with
 //! its softplus policy head (docs/algorithms/stream-ac.md (S11)–(S13)), must reach a return that a
-//! random policy never reaches; with the sign of the policy's δ flipped (a test of this test) the same budget must not get
-//! there. (Flipping δ for the critic too makes the value diverge, and AdaptiveObGD's normalised steps
+//! random policy never reaches; with the sign of the policy's δ flipped (a test of this test) the same
+//! budget must not get there. (Flipping δ for the critic too makes the value diverge, and AdaptiveObGD's normalised steps
 //! still extract a usable policy signal from that — not a clean negative control.)
 
 mod support;
