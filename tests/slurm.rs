@@ -12,9 +12,10 @@ mod support;
 use support::slurm::Cluster;
 use support::{deterministic_columns, scratch, streamrl};
 
-// Long enough (≈ 20 s of learning) that a requeue or signal sent after the first checkpoint still
-// lands before the learner is done on a loaded host, where slurmd may take seconds to deliver it.
-const STEPS: u64 = 20_000;
+// Long enough that a requeue or signal sent after the first checkpoint still lands before the
+// learner is done, on an idle host (≈ 2000 steps/s: 20,000 steps were done before the requeue landed)
+// as on a loaded one, where slurmd may take seconds to deliver it.
+const STEPS: u64 = 40_000;
 const EVERY: u64 = 1000;
 const METHODS: [&str; 2] = ["obgd", "adaptive-obgd"];
 
